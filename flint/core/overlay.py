@@ -27,19 +27,20 @@ def _colour_table() -> np.ndarray:
 _TABLE = _colour_table()
 
 
-def _upsample(
-    probabilities: np.ndarray, width: int, height: int
-) -> tuple[np.ndarray, np.ndarray | None]:
+def _colour(probabilities: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB of (H, W) probabilities in [0, 1]."""
+    index = cv2.convertScaleAbs(probabilities, alpha=255.0)
+    return cv2.LUT(cv2.merge([index, index, index]), _TABLE)
+
+
+def _upsample(probabilities: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     """Bilinear upsampling to (H, W) that ignores NaN patches instead of spreading them.
 
     Values and the validity mask are resized separately and renormalised; returns the values in
-    [0, 1] and the (H, W) mask of pixels mostly covered by known patches (None: all known).
+    [0, 1] and the (H, W) mask of pixels mostly covered by known patches.
     """
     size = (width, height)
     valid = np.isfinite(probabilities)
-    if valid.all():
-        dense = cv2.resize(probabilities, size, interpolation=cv2.INTER_LINEAR)
-        return np.clip(dense, 0.0, 1.0), None
     num = cv2.resize(np.where(valid, probabilities, 0.0).astype(np.float32), size)
     den = cv2.resize(valid.astype(np.float32), size)
     known = den >= 0.5
@@ -60,12 +61,15 @@ def traversability_overlay(
     if probs.ndim != 2 or probs.size == 0:
         raise FrameError(f"overlay needs (h, w) patch probabilities, got shape {probs.shape}")
     height, width = image.shape[:2]
+    if np.isfinite(probs).all():
+        # Colour the patches, then upsample the colours: a few hundred LUT entries instead of a
+        # full-resolution float image (the scale is linear between its stops, so it looks alike).
+        patches = _colour(np.clip(probs, 0.0, 1.0))
+        colour = cv2.resize(patches, (width, height), interpolation=cv2.INTER_LINEAR)
+        return cv2.addWeighted(image, 1.0 - alpha, colour, alpha, 0.0)
     dense, known = _upsample(probs, width, height)
-    index = cv2.convertScaleAbs(dense, alpha=255.0)
-    colour = cv2.LUT(cv2.merge([index, index, index]), _TABLE)
-    out = cv2.addWeighted(image, 1.0 - alpha, colour, alpha, 0.0)
-    if known is not None:
-        np.copyto(out, image, where=~known[..., None])
+    out = cv2.addWeighted(image, 1.0 - alpha, _colour(dense), alpha, 0.0)
+    np.copyto(out, image, where=~known[..., None])
     return out
 
 
@@ -81,9 +85,7 @@ def costmap_image(data: np.ndarray, scale: int = 4) -> np.ndarray:
     grid = np.asarray(data)
     if grid.ndim != 2:
         raise ValueError(f"costmap data must be 2-D, got shape {grid.shape}")
-    traversability = (100 - np.clip(grid, 0, 100)).astype(np.float32) / 100.0
-    index = cv2.convertScaleAbs(traversability, alpha=255.0)
-    rgb = cv2.LUT(cv2.merge([index, index, index]), _TABLE)
+    rgb = _colour((100 - np.clip(grid, 0, 100)).astype(np.float32) / 100.0)
     rgb[grid < 0] = UNKNOWN_RGB
     rgb = np.ascontiguousarray(rgb[::-1])  # row 0 is the lowest y: put it at the bottom
     return cv2.resize(rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
