@@ -17,6 +17,8 @@ prefetch: [0]
 overlap: [false]
 # Random MLP heads on the shared backbone pass.
 heads: 4
+# Precision of the fused heads, as flint run's head_precision (fp32, bf16, auto).
+head_precision: auto
 # Backbone input [H, W] or [S]; [] = the backbone config's input_size.
 resolution: []
 # Frames per backbone pass.

@@ -16,9 +16,10 @@ out: runs/${now:%Y%m%d-%H%M%S}
 batch_size: 1
 # Stop after this many frames (0 = all).
 max_frames: 0
-# Precision of the fused MLP heads: fp32, or bf16 (about 2.5x faster on CPUs with AMX or
-# AVX512-BF16, probabilities within ~0.002; slower elsewhere). See docs/speed.md.
-head_precision: fp32
+# Precision of the fused MLP heads: fp32; bf16 (about 3x faster on CPUs with AMX or
+# AVX512-BF16, probabilities within ~0.002; much slower elsewhere); auto = bf16 where this CPU
+# runs it faster (measured once at start-up), else fp32. See docs/speed.md.
+head_precision: auto
 # Decode this many frames ahead on a second thread (replay only; 0 = off).
 prefetch: 0
 # Run heads, IPM and sinks of frame i on a second thread while the backbone encodes frame i+1

@@ -25,7 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 from flint.bench_frames import SyntheticConfig, SyntheticFrameSource
 from flint.bench_measure import backbone_flops, head_costs, head_flops, machine, matmul_gflops
 from flint.core.errors import ConfigError, PluginError
-from flint.core.heads import MLPHead
+from flint.core.heads import HeadBank, MLPHead
 from flint.core.interfaces import Backbone, CostmapSink
 from flint.core.ipm import GridSpec, GroundProjector
 from flint.core.pipeline import Pipeline
@@ -57,6 +57,8 @@ class BenchOptions:
     """Heads, IPM and sinks on a second thread while the backbone encodes the next frame."""
     heads: int = 4
     """Random MLP heads (D -> 512 -> 1) on the shared backbone pass; timing only."""
+    head_precision: str = "auto"
+    """Precision of the fused heads, as ``flint run head_precision=`` (fp32, bf16, auto)."""
     resolution: list[int] = field(default_factory=list)
     """Backbone input [H, W] or [S] (square); empty = the backbone config's input_size."""
     batch: int = 1
@@ -160,13 +162,16 @@ def run_bench(registry: Registry, cfg: DictConfig) -> Measurements:
         grid: GridSpec = build_config_for(GridSpec, cfg.costmap)
         variants, failed = build_variants(base, opts, source)
         info["gflop_per_frame"] = backbone_flops(base, opts.batch) / 1e9
-        heads_info = _heads_info(heads, base)
+        heads_info = _heads_info(heads, base, opts.head_precision)
         sinks = _sinks(registry, cfg)
-        pipelines = {v.label: Pipeline(v.backbone, heads, grid, sinks) for v in variants}
+        pipelines = {
+            v.label: Pipeline(v.backbone, heads, grid, sinks, head_precision=opts.head_precision)
+            for v in variants
+        }
         _warm_up(variants, pipelines, source, opts)
         rounds, matmul = time_rounds(variants, pipelines, source, opts)
         projector = GroundProjector(grid, source.camera, source.T_base_camera, base.grid_shape)
-        costs = _head_costs(heads, base, source, projector, opts.threads)
+        costs = _head_costs(heads, base, source, projector, opts)
     return Measurements(opts, info, heads_info, variants, rounds, matmul, costs, machine(), failed)
 
 
@@ -275,10 +280,11 @@ def _sinks(registry: Registry, cfg: DictConfig) -> list[CostmapSink]:
     return [registry.create("sink", sub.get("name", n), sub) for n, sub in node.items()]
 
 
-def _heads_info(heads: dict[str, MLPHead], base: Backbone) -> dict[str, Any]:
+def _heads_info(heads: dict[str, MLPHead], base: Backbone, precision: str) -> dict[str, Any]:
     first = next(iter(heads.values()))
     return {
         "count": len(heads),
+        "precision": HeadBank(heads, precision=precision).precision,
         "weights": "RANDOM (timing only)",
         "layers": f"{first.feature_dim} -> {first.mlp.fc1.out_features} -> 1 per patch",
         "gflop_per_head": head_flops(first, base.grid_shape) / 1e9,
@@ -337,13 +343,13 @@ def _head_costs(
     base: Backbone,
     source: SyntheticFrameSource,
     projector: GroundProjector,
-    threads: Sequence[int],
+    opts: BenchOptions,
 ) -> dict[int, dict[str, Any]]:
     features = base.extract(source.images[:1]).features
     costs = {}
-    for t in threads:
+    for t in opts.threads:
         _set_threads(t)
-        costs[t] = head_costs(dict(heads), features, projector)
+        costs[t] = head_costs(dict(heads), features, projector, opts.head_precision)
     return costs
 
 

@@ -78,31 +78,40 @@ def head_costs(
     heads: Mapping[str, Head],
     features: torch.Tensor,
     projector: GroundProjector,
+    precision: str = "auto",
     repeats: int = 30,
 ) -> dict[str, Any]:
-    """Per-frame ms of each head alone, of all heads fused, the marginal cost of one more
-    head (fused), and the IPM of one head's map, on one frame's ``(1, D, h, w)`` features."""
+    """Per-frame ms of the heads on one frame's ``(1, D, h, w)`` features: each head alone, all
+    fused, the marginal cost of one more head (fused) plus its IPM, at ``precision`` as
+    :class:`HeadBank` resolves it (``"precision"``) and, if that is not fp32, at fp32 too
+    (``"fp32"``), with the largest probability difference between the two."""
     names = list(heads)
-    alone = {
-        n: _min_median_ms(_bank_call(HeadBank({n: heads[n]}), features), repeats) for n in names
-    }
-    fused = _min_median_ms(_bank_call(HeadBank(heads), features), repeats)
-    one = _min_median_ms(_bank_call(HeadBank({names[0]: heads[names[0]]}), features), repeats)
-    extra = max(len(names) - 1, 1)
-    marginal = {k: max(fused[k] - one[k], 0.0) / extra for k in ("min", "median")}
-    bf16_bank = HeadBank(heads, precision="bf16")
-    bf16 = _min_median_ms(_bank_call(bf16_bank, features), repeats)
     probs = np.random.default_rng(0).random(projector.grid_shape, dtype=np.float32)
     ipm = _min_median_ms(lambda: projector.project(probs, 0, np.eye(4)), repeats)
-    return {
-        "alone_ms": alone,
-        "fused_ms": fused,
-        "marginal_ms": marginal,
-        "ipm_per_head_ms": ipm,
-        "extra_head_ms": {k: marginal[k] + ipm[k] for k in ("min", "median")},
-        "fused_bf16_ms": bf16,
-        "bf16_max_probability_error": _bf16_error(HeadBank(heads), bf16_bank, features),
-    }
+
+    def costs(precision: str) -> dict[str, Any]:
+        def bank(names: list[str]) -> HeadBank:
+            return HeadBank({n: heads[n] for n in names}, precision=precision)
+
+        alone = {n: _min_median_ms(_bank_call(bank([n]), features), repeats) for n in names}
+        fused = _min_median_ms(_bank_call(bank(names), features), repeats)
+        one = _min_median_ms(_bank_call(bank(names[:1]), features), repeats)
+        extra = max(len(names) - 1, 1)
+        marginal = {k: max(fused[k] - one[k], 0.0) / extra for k in ("min", "median")}
+        return {
+            "alone_ms": alone,
+            "fused_ms": fused,
+            "marginal_ms": marginal,
+            "ipm_per_head_ms": ipm,
+            "extra_head_ms": {k: marginal[k] + ipm[k] for k in ("min", "median")},
+        }
+
+    resolved = HeadBank(heads, precision=precision)
+    out = {"precision": resolved.precision, **costs(resolved.precision)}
+    if resolved.precision != "fp32":
+        out["fp32"] = costs("fp32")
+        out["max_probability_error_vs_fp32"] = _max_error(HeadBank(heads), resolved, features)
+    return out
 
 
 def _bank_call(bank: HeadBank, features: torch.Tensor) -> Callable[[], Any]:
@@ -114,8 +123,8 @@ def _bank_call(bank: HeadBank, features: torch.Tensor) -> Callable[[], Any]:
     return call
 
 
-def _bf16_error(fp32: HeadBank, bf16: HeadBank, features: torch.Tensor) -> float:
-    exact, approx = _bank_call(fp32, features)(), _bank_call(bf16, features)()
+def _max_error(fp32: HeadBank, other: HeadBank, features: torch.Tensor) -> float:
+    exact, approx = _bank_call(fp32, features)(), _bank_call(other, features)()
     return max(float(np.abs(exact[n] - approx[n]).max()) for n in exact)
 
 

@@ -128,7 +128,7 @@ def _header(rep: dict[str, Any]) -> str:
             f"flint bench: {b['name']} (weights: {b['weights']}) at {size}, "
             f"{b['gflop_per_frame']:.1f} GFLOP/frame; batch {o['batch']}",
             f"{h['count']} heads {h['layers']}, weights {h['weights']}, "
-            f"{h['gflop_per_head']:.2f} GFLOP each",
+            f"{h['gflop_per_head']:.2f} GFLOP each, {h['precision']}",
             f"{o['frames']} synthetic {o['image_size'][1]}x{o['image_size'][0]} JPEG frames x "
             f"{o['repeats']} repeats (after {o['warmup']} warm-up batches); ms per frame, "
             "min / median over repeats",
@@ -193,16 +193,23 @@ _DERIVED = [
 def _heads_text(rep: dict[str, Any]) -> str:
     lines = []
     for t, c in rep["head_costs_ms"].items():
-        alone = next(iter(c["alone_ms"].values()))
-        lines.append(
-            f"heads at {t} threads, one frame: one head alone {_pair(alone)} ms, "
-            f"{len(c['alone_ms'])} fused {_pair(c['fused_ms'])} ms; each extra head "
-            f"{_pair(c['marginal_ms'], '{:.3f}')} ms + its IPM {_pair(c['ipm_per_head_ms'], '{:.3f}')}"
-            f" ms = {_pair(c['extra_head_ms'], '{:.3f}')} ms (target <= 1 ms); all fused at "
-            f"head_precision=bf16 {_pair(c['fused_bf16_ms'])} ms "
-            f"(max probability error {c['bf16_max_probability_error']:.4f})"
-        )
+        lines.append(f"heads at {t} threads, one frame, {_head_costs_text(c)} (target <= 1 ms)")
+        if "fp32" in c:
+            lines.append(
+                f"  the same at fp32: {_head_costs_text(c['fp32'])}; largest probability "
+                f"difference {c['precision']} vs fp32 {c['max_probability_error_vs_fp32']:.4f}"
+            )
     return "\n".join(lines)
+
+
+def _head_costs_text(c: dict[str, Any]) -> str:
+    alone = next(iter(c["alone_ms"].values()))
+    precision = f"head_precision={c['precision']}: " if "precision" in c else ""
+    return (
+        f"{precision}one head alone {_pair(alone)} ms, {len(c['alone_ms'])} fused "
+        f"{_pair(c['fused_ms'])} ms; each extra head {_pair(c['marginal_ms'], '{:.3f}')} ms + its "
+        f"IPM {_pair(c['ipm_per_head_ms'], '{:.3f}')} ms = {_pair(c['extra_head_ms'], '{:.3f}')} ms"
+    )
 
 
 def _footer(rep: dict[str, Any]) -> str:

@@ -136,5 +136,20 @@ def test_bf16_bank_stays_close_to_fp32() -> None:
 
 
 def test_unknown_head_precision() -> None:
-    with pytest.raises(ValueError, match="fp32' or 'bf16"):
+    with pytest.raises(ValueError, match="one of fp32, bf16, auto"):
         HeadBank(_heads(1), precision="fp16")
+
+
+def test_auto_precision_resolves_to_what_this_cpu_runs_faster(monkeypatch) -> None:
+    heads = _heads(2, dim=64)
+    monkeypatch.setattr("flint.core.heads.bf16_is_fast", lambda: False)
+    assert HeadBank(heads, precision="auto").precision == "fp32"
+    monkeypatch.setattr("flint.core.heads.bf16_is_fast", lambda: True)
+    bank = HeadBank(heads, precision="auto")
+    assert bank.precision == "bf16" and bank._w1.dtype == torch.bfloat16
+
+
+def test_bf16_probe_gives_a_stable_answer() -> None:
+    from flint.core.heads import bf16_is_fast
+
+    assert bf16_is_fast() is bf16_is_fast()  # measured once per process

@@ -7,6 +7,8 @@ not another pass over the features.
 
 from __future__ import annotations
 
+import functools
+import time
 from collections.abc import Mapping
 
 import torch
@@ -15,6 +17,9 @@ from torch import nn
 from flint.core.interfaces import Head
 
 HIDDEN_DIM = 512
+
+#: Head precisions of :class:`HeadBank` (and ``flint run head_precision=``).
+PRECISIONS = ("fp32", "bf16", "auto")
 
 
 class TraversabilityMLP(nn.Module):
@@ -59,14 +64,19 @@ class MLPHead(Head):
 class HeadBank:
     """Evaluates named heads on one feature grid; MLP heads of equal D run as one fused op.
 
-    ``precision="bf16"`` runs the fused heads under CPU bf16 autocast: on CPUs with AMX or
-    AVX512-BF16 about 2.5x faster (probabilities within ~0.002 of fp32, see docs/speed.md); on
-    others it is slower, so fp32 is the default.
+    ``precision``: ``"fp32"``; ``"bf16"`` (the fused heads in bfloat16 with fp32 outputs: on CPUs
+    with AMX or AVX512-BF16 about 2.5x faster, probabilities within ~0.002 of fp32, see
+    docs/speed.md; much slower on CPUs without bf16 units); or ``"auto"``: bf16 where
+    :func:`bf16_is_fast` finds it faster on this CPU, else fp32. ``self.precision`` is the one used.
     """
 
     def __init__(self, heads: Mapping[str, Head], *, precision: str = "fp32") -> None:
-        if precision not in ("fp32", "bf16"):
-            raise ValueError(f"head precision must be 'fp32' or 'bf16', got {precision!r}")
+        if precision not in PRECISIONS:
+            raise ValueError(
+                f"head precision must be one of {', '.join(PRECISIONS)}, got {precision!r}"
+            )
+        if precision == "auto":
+            precision = "bf16" if bf16_is_fast() else "fp32"
         self.precision = precision
         self.heads = dict(heads)
         mlps = _fusable({n: h for n, h in self.heads.items() if isinstance(h, MLPHead)})
@@ -77,21 +87,19 @@ class HeadBank:
             self._stack([m.mlp for m in mlps.values()])
 
     def _stack(self, mlps: list[TraversabilityMLP]) -> None:
+        dtype = torch.bfloat16 if self.precision == "bf16" else torch.float32
         with torch.no_grad():
-            self._w1 = torch.cat([m.fc1.weight for m in mlps]).detach().contiguous()  # (N*K, D)
-            self._b1 = torch.cat([m.fc1.bias for m in mlps]).detach()
-            self._w2 = torch.stack([m.fc2.weight[0] for m in mlps]).detach()  # (N, K)
-            self._b2 = torch.cat([m.fc2.bias for m in mlps]).detach()
+            w1 = torch.cat([m.fc1.weight for m in mlps])  # (N*K, D)
+            self._w1 = w1.detach().contiguous().to(dtype)
+            self._b1 = torch.cat([m.fc1.bias for m in mlps]).detach().to(dtype)
+            self._w2 = torch.stack([m.fc2.weight[0] for m in mlps]).detach().to(dtype)  # (N, K)
+            self._b2 = torch.cat([m.fc2.bias for m in mlps]).detach().float()
 
     def logits(self, features: torch.Tensor) -> dict[str, torch.Tensor]:
         """Logits ``(B, h, w)`` per head name for features ``(B, D, h, w)``."""
         out: dict[str, torch.Tensor] = {}
         with torch.inference_mode():
-            if self._fused_names and self.precision == "bf16":
-                with torch.autocast("cpu", dtype=torch.bfloat16):
-                    fused = self._fused(features)
-                out.update({n: lg.float() for n, lg in fused.items()})
-            elif self._fused_names:
+            if self._fused_names:
                 out.update(self._fused(features))
             for name in self._others:
                 out[name] = self.heads[name].logits(features)
@@ -104,9 +112,9 @@ class HeadBank:
     def _fused(self, features: torch.Tensor) -> dict[str, torch.Tensor]:
         b, d, h, w = features.shape
         n, k = self._w2.shape
-        x = features.permute(0, 2, 3, 1).reshape(-1, d)
+        x = features.permute(0, 2, 3, 1).reshape(-1, d).to(self._w1.dtype)
         hidden = torch.relu(torch.addmm(self._b1, x, self._w1.t())).view(-1, n, k)
-        logits = torch.einsum("pnk,nk->pn", hidden, self._w2) + self._b2
+        logits = torch.einsum("pnk,nk->pn", hidden, self._w2).float() + self._b2
         per_head = logits.t().reshape(n, b, h, w)
         return {name: per_head[i] for i, name in enumerate(self._fused_names)}
 
@@ -117,3 +125,30 @@ def _fusable(mlps: dict[str, MLPHead]) -> dict[str, MLPHead]:
         return {}
     first = next(iter(mlps.values())).mlp.fc1.weight.shape
     return {n: h for n, h in mlps.items() if h.mlp.fc1.weight.shape == first}
+
+
+@functools.cache
+def bf16_is_fast() -> bool:
+    """Whether a head-sized bf16 matmul beats fp32 by 1.5x on this CPU (AMX / AVX512-BF16).
+
+    Measured once per process (a few ms where bf16 is native; where it is emulated, the bf16
+    side takes tens of ms once); CPUs that oneDNN says lack bf16 are not measured at all.
+    """
+    mkldnn = getattr(torch.ops, "mkldnn", None)
+    supported = getattr(mkldnn, "_is_mkldnn_bf16_supported", None)
+    if supported is None or not supported():
+        return False
+    x = torch.randn(256, 384)
+    w = torch.randn(384, 1024)
+    return _best_seconds(x.bfloat16(), w.bfloat16()) * 1.5 < _best_seconds(x, w)
+
+
+def _best_seconds(x: torch.Tensor, w: torch.Tensor, repeats: int = 5) -> float:
+    best = float("inf")
+    with torch.inference_mode():
+        torch.mm(x, w)
+        for _ in range(repeats):
+            start = time.perf_counter()
+            torch.mm(x, w)
+            best = min(best, time.perf_counter() - start)
+    return best
