@@ -193,3 +193,33 @@ def test_overlay_every_thins_the_overlay_images(tmp_path: Path) -> None:
     with AnyReader([tmp_path / "bag"]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts["/flint/costmap"] == 5 and counts["/flint/traversability"] == 3
+
+
+def test_overlay_width_scales_the_image_down_never_up(tmp_path: Path) -> None:
+    from flint.core.overlay import head_overlay
+
+    estimates = [_estimate(i) for i in range(2)]
+    _record(tmp_path / "small", estimates, overlay_width=32)
+    _record(tmp_path / "full", estimates, overlay_width=1000)
+    small = _by_topic(_decoded(tmp_path / "small"), "/flint/traversability")
+    full = _by_topic(_decoded(tmp_path / "full"), "/flint/traversability")
+    assert [(m.width, m.height, m.step) for m in small] == [(32, 24, 96)] * 2
+    assert [(m.width, m.height) for m in full] == [(64, 48)] * 2
+    est = estimates[0]
+    assert head_overlay(est, width=32) is head_overlay(est, width=32)  # painted once
+    assert head_overlay(est).shape == (48, 64, 3)
+
+
+def test_overlay_of_finite_probabilities_matches_upsampling_the_probabilities():
+    import cv2
+
+    from flint.core.overlay import _colour
+
+    image = np.random.default_rng(1).integers(0, 256, (40, 60, 3), dtype=np.uint8)
+    # Within [0, 0.5] the colour scale is linear, so upsampling the patch colours (the fast path)
+    # must equal upsampling the probabilities and colouring them, up to uint8 rounding.
+    probs = np.array([[0.0, 0.25, 0.1], [0.5, 0.4, 0.05]], np.float32)
+    dense = cv2.resize(probs, (60, 40), interpolation=cv2.INTER_LINEAR)
+    expected = cv2.addWeighted(image, 0.5, _colour(dense), 0.5, 0.0).astype(int)
+    out = traversability_overlay(image, probs).astype(int)
+    assert np.abs(out - expected).max() <= 2

@@ -98,17 +98,25 @@ def label_probabilities(labels: np.ndarray) -> np.ndarray:
     return out
 
 
-def head_overlay(estimate: Estimate, head: str | None = None) -> np.ndarray | None:
+def head_overlay(estimate: Estimate, head: str | None = None, width: int = 0) -> np.ndarray | None:
     """``head``'s (default: the first head's) overlay of the frame, painted once per estimate.
 
-    Several sinks show the same picture (bag, DDS, ROS 2, PNG); the first one to ask pays for it.
-    None when the estimate has no such head.
+    ``width`` > 0 paints it on the camera image scaled to that width (aspect kept; never
+    enlarged), which is cheaper to paint, copy and store; 0 = full resolution. Several sinks show
+    the same picture (bag, DDS, ROS 2, PNG); the first one to ask pays for it. None when the
+    estimate has no such head.
     """
     heads = list(estimate.costmaps) or list(estimate.probabilities)
     head = head if head is not None else (heads[0] if heads else None)
     if head is None or head not in estimate.probabilities:
         return None
-    if head not in estimate.overlays:
+    image = estimate.frame.image
+    width = width if 0 < width < image.shape[1] else 0
+    key = (head, width)
+    if key not in estimate.overlays:
+        if width:
+            height = max(1, round(image.shape[0] * width / image.shape[1]))
+            image = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
         probs = np.asarray(estimate.probabilities[head])
-        estimate.overlays[head] = traversability_overlay(estimate.frame.image, probs)
-    return estimate.overlays[head]
+        estimate.overlays[key] = traversability_overlay(image, probs)
+    return estimate.overlays[key]

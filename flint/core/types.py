@@ -187,6 +187,6 @@ class Estimate:
     probabilities: dict[str, np.ndarray]
     costmaps: dict[str, Costmap]
     labels: dict[str, PatchLabels] = field(default_factory=dict)
-    overlays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    """Traversability overlays by head, painted once and shared by every sink (see
+    overlays: dict[tuple[str, int], np.ndarray] = field(default_factory=dict, repr=False)
+    """Traversability overlays by (head, width; 0 = full), painted once and shared by every sink (see
     :func:`flint.core.overlay.head_overlay`)."""

@@ -33,6 +33,9 @@ class Rosbag2Sink(CostmapSink):
         """Image topic of the first head's traversability painted over the camera image."""
         overlay_every: int = 1
         """Write the overlay image every n-th frame (0 = never): it is most of the sink's cost."""
+        overlay_width: int = 640
+        """Width in pixels of the overlay image (aspect kept, never enlarged; 0 = the camera's):
+        a 1280x720 rgb8 image is 2.7 MB a frame to copy and store, a 640 wide one a quarter."""
         labels_topic: str = "/flint/labels"
         """Image topics <labels_topic>/<strategy> of label strategies previewed on the stream."""
         overwrite: bool = False
@@ -70,7 +73,8 @@ class Rosbag2Sink(CostmapSink):
             writer.write(topic, grid, costmap.stamp_ns)
         self._count += 1
         every = self.config.overlay_every
-        overlay = head_overlay(estimate) if every > 0 and (self._count - 1) % every == 0 else None
+        due = every > 0 and (self._count - 1) % every == 0
+        overlay = head_overlay(estimate, width=self.config.overlay_width) if due else None
         if overlay is not None:
             image = rc.rgb_to_image_msg(overlay, frame.stamp_ns, frame.frame_id, writer.typestore)
             writer.write(self.config.overlay_topic, image, frame.stamp_ns)
