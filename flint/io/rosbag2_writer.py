@@ -16,6 +16,7 @@ ROS 1 bags need ``rosbag reindex`` after a crash.
 
 from __future__ import annotations
 
+import functools
 import shutil
 import struct
 import time
@@ -43,6 +44,7 @@ from rosbags.typesys.store import Typestore
 
 from flint.core.errors import ConfigError, FlintError
 from flint.io.ros_convert import Transform, tf_message
+from flint.io.ros_topics import jazzy_typestore
 
 #: QoS that ``ros2 bag play`` needs to latch a topic such as /tf_static (transient local).
 LATCHED_QOS = Qos(
@@ -190,10 +192,12 @@ def _sqlite3_backend(path: Path, typestore: Typestore, chunk_bytes: int) -> _Bac
 
 
 def ros2_typestore() -> Typestore:
-    """The typestore rosbag2 outputs are written with (ROS 2 Jazzy)."""
-    return get_typestore(Stores.ROS2_JAZZY)
+    """The typestore rosbag2 outputs are written with (ROS 2 Jazzy), shared by every writer:
+    rosbags generates each type's serializer on first use, tens of ms per output otherwise."""
+    return jazzy_typestore()
 
 
+@functools.cache
 def ros1_typestore() -> Typestore:
     """ROS 1 Noetic types plus ``tf2_msgs/TFMessage``, which rosbags' Noetic store lacks."""
     typestore = get_typestore(Stores.ROS1_NOETIC)
