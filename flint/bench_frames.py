@@ -18,6 +18,7 @@ import numpy as np
 from flint.core.errors import ConfigError
 from flint.core.interfaces import FrameSource
 from flint.core.types import Frame
+from flint.io.ros_convert import decode_rgb
 from flint.testing import forward_camera
 
 JPEG_QUALITY = 90
@@ -47,10 +48,10 @@ def encode_jpeg(image: np.ndarray) -> bytes:
 
 def decode_jpeg(data: bytes) -> np.ndarray:
     """The RGB image of JPEG bytes."""
-    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if bgr is None:
+    rgb = decode_rgb(np.frombuffer(data, np.uint8))
+    if rgb is None:
         raise ValueError("OpenCV could not decode the JPEG frame")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return rgb
 
 
 @dataclass

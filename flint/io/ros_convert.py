@@ -187,15 +187,24 @@ def compressed_to_rgb(msg: Any) -> np.ndarray:
         raise FrameError(f"compressed depth images ({fmt!r}) are not camera images")
     data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
     try:
-        bgr = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+        rgb = decode_rgb(data) if data.size else None
     except cv2.error as exc:
         raise FrameError(f"could not decode {fmt!r} CompressedImage: {exc}") from exc
-    if bgr is None or bgr.size == 0:
+    if rgb is None or rgb.size == 0:
         raise FrameError(
             f"could not decode {fmt!r} CompressedImage of {data.size} bytes "
             "(expected jpeg or png data)"
         )
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return rgb
+
+
+def decode_rgb(data: np.ndarray) -> np.ndarray | None:
+    """(H, W, 3) uint8 RGB of encoded (jpeg, png...) bytes, None if OpenCV cannot decode them.
+
+    The decoder writes RGB itself (no BGR image and colour conversion afterwards).
+    """
+    image: np.ndarray | None = cv2.imdecode(data, cv2.IMREAD_COLOR_RGB)
+    return image
 
 
 def _camera_info_field(msg: Any, name: str) -> np.ndarray:
