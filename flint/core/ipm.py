@@ -112,10 +112,8 @@ def project_to_patches(
 
 def probability_to_cost(p: np.ndarray) -> np.ndarray:
     """OccupancyGrid cost ``round(100 (1 - p))`` as int8, -1 where p is NaN."""
-    cost = np.full(p.shape, UNKNOWN, dtype=np.int8)
-    ok = np.isfinite(p)
-    cost[ok] = np.rint(100.0 * (1.0 - np.clip(p[ok], 0.0, 1.0))).astype(np.int8)
-    return cost
+    cost = np.rint(100.0 - 100.0 * np.clip(p, 0.0, 1.0))
+    return np.where(np.isnan(cost), UNKNOWN, cost).astype(np.int8)
 
 
 class GroundProjector:
