@@ -311,7 +311,7 @@ def _run(
     summary = pipe.run(
         source, batch_size=opts.batch, max_frames=frames, prefetch=v.prefetch, overlap=v.overlap
     )
-    return summary.wall_s, summary.stages_ms, summary.frames
+    return summary.frames_s, summary.stages_ms, summary.frames
 
 
 def time_rounds(

@@ -49,6 +49,9 @@ class RunSummary:
     skipped: Counter[str] = field(default_factory=Counter)
     dropped: int = 0
     wall_s: float = 0.0
+    """The whole run, opening and closing the sinks included."""
+    frames_s: float = 0.0
+    """The frame loop alone: from asking for the first frame to the last sink write."""
     stages_ms: dict[str, dict[str, float]] = field(default_factory=dict)
     interrupted: bool = False
 
@@ -62,6 +65,7 @@ class RunSummary:
             "skipped": dict(self.skipped),
             "dropped": self.dropped,
             "wall_s": self.wall_s,
+            "frames_s": self.frames_s,
             "fps": self.fps,
             "stages_ms": self.stages_ms,
             "interrupted": self.interrupted,
@@ -191,6 +195,7 @@ class Pipeline:
         )
         batches = self._batches(reader, source.live, batch_size, max_frames, progress)
         post = PostWorker(lambda f, g: self._finish(f, g, summary)) if overlap else None
+        loop_t0 = time.perf_counter()
         try:
             if post is None:
                 self._run_sequential(batches, summary)
@@ -202,6 +207,7 @@ class Pipeline:
         finally:
             if post is not None:
                 post.close()
+            summary.frames_s = time.perf_counter() - loop_t0
             reader.close()
             for sink in self.sinks:
                 sink.close()
