@@ -27,8 +27,10 @@ batch: 1
 warmup: 3
 repeats: 5
 frames: 20
-# Synthetic camera images [H, W], JPEG-decoded every frame.
+# Synthetic camera images [H, W].
 image_size: [720, 1280]
+# How they arrive: jpeg (decoded every frame, as a CompressedImage topic), or raw bgr8 / rgb8.
+frame_encoding: jpeg
 # n of the n x n fp32 matmul that measures this machine's GFLOP/s.
 matmul_size: 2048
 # Frames on which every runtime's features are compared with fp32 eager (cosine >= 0.99).

@@ -70,7 +70,9 @@ class BenchOptions:
     frames: int = 20
     """Frames per variant per round."""
     image_size: list[int] = field(default_factory=lambda: [720, 1280])
-    """[H, W] of the synthetic camera images (decoded from JPEG every frame)."""
+    """[H, W] of the synthetic camera images."""
+    frame_encoding: str = "jpeg"
+    """How the synthetic frames arrive: jpeg (decoded every frame), or raw bgr8 / rgb8."""
     matmul_size: int = 2048
     """n of the n x n fp32 matmul that measures the machine's GFLOP/s."""
     cosine_frames: int = 2
@@ -155,7 +157,9 @@ def run_bench(registry: Registry, cfg: DictConfig) -> Measurements:
         OmegaConf.update(cfg, "scratch", str(scratch), force_add=True)
         _set_threads(opts.threads[0])
         base, info = build_backbone(registry, cfg.backbone, opts, scratch)
-        source = SyntheticFrameSource(SyntheticConfig(image_size=list(opts.image_size)))
+        source = SyntheticFrameSource(
+            SyntheticConfig(image_size=list(opts.image_size), encoding=opts.frame_encoding)
+        )
         heads = {
             f"random{i}": random_head(base, seed=i, strategy="random") for i in range(opts.heads)
         }

@@ -1,7 +1,8 @@
 """Synthetic camera frames for ``flint bench``: no bag needed, and decoding is real work.
 
-Frames are JPEG-encoded once and decoded on every delivery, as a compressed image topic of a
-bag would be, so the ``source`` stage measures a realistic decode. The images are smooth noise
+Frames are encoded once and decoded on every delivery through the same conversions a bag's
+image topic goes through: JPEG (a ``CompressedImage`` topic, the default) or a raw ``bgr8`` /
+``rgb8`` ``Image``, so the ``source`` stage measures a realistic decode. The images are smooth noise
 under a sky-to-ground gradient: texture a backbone and a JPEG codec treat like a camera image,
 not flat colour. The robot drives straight ahead at 1 m/s so the costmap rolls in odom.
 """
@@ -11,6 +12,8 @@ from __future__ import annotations
 import itertools
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
 
 import cv2
 import numpy as np
@@ -18,7 +21,7 @@ import numpy as np
 from flint.core.errors import ConfigError
 from flint.core.interfaces import FrameSource
 from flint.core.types import Frame
-from flint.io.ros_convert import decode_rgb
+from flint.io.ros_convert import decode_rgb, image_to_rgb
 from flint.testing import forward_camera
 
 JPEG_QUALITY = 90
@@ -64,6 +67,8 @@ class SyntheticConfig:
     """Frames delivered by one pass (0 = endless; ``Pipeline.run(max_frames=...)`` stops it)."""
     distinct: int = 4
     """Different images, delivered in turn (each decoded anew every time)."""
+    encoding: str = "jpeg"
+    """How frames arrive: jpeg (compressed, decoded every frame), or raw bgr8 / rgb8."""
     rate_hz: float = 15.0
     """Camera rate: spacing of the stamps and of the poses along the drive."""
     seed: int = 0
@@ -82,13 +87,17 @@ class SyntheticFrameSource(FrameSource):
             raise ConfigError(f"image_size must be [H, W] of at least 16, got {cfg.image_size}")
         h, w = (int(v) for v in cfg.image_size)
         self.camera, self.T_base_camera = forward_camera(w, h)
+        if cfg.encoding not in ENCODINGS:
+            raise ConfigError(
+                f"frame encoding must be one of {', '.join(ENCODINGS)}, got {cfg.encoding!r}"
+            )
         self.images = [synthetic_image(h, w, cfg.seed + i) for i in range(max(1, cfg.distinct))]
-        self._jpegs = [encode_jpeg(img) for img in self.images]
+        self._encoded = [_encode(img, cfg.encoding) for img in self.images]
 
     def frames(self) -> Iterator[Frame]:
         period_ns = round(1e9 / self.config.rate_hz)
         for i in itertools.count() if not self.config.frames else range(self.config.frames):
-            image = decode_jpeg(self._jpegs[i % len(self._jpegs)])
+            image = _decode(self._encoded[i % len(self._encoded)])
             self.stats.delivered += 1
             yield Frame(
                 i * period_ns,
@@ -99,6 +108,25 @@ class SyntheticFrameSource(FrameSource):
                 frame_id="camera_optical",
                 seq=i,
             )
+
+
+#: Frame encodings of the synthetic camera.
+ENCODINGS = ("jpeg", "bgr8", "rgb8")
+
+
+def _encode(image: np.ndarray, encoding: str) -> Any:
+    """The frame as a bag would carry it: JPEG bytes, or a raw Image message's fields."""
+    if encoding == "jpeg":
+        return encode_jpeg(image)
+    pixels = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if encoding == "bgr8" else image
+    h, w = image.shape[:2]
+    return SimpleNamespace(
+        height=h, width=w, encoding=encoding, step=3 * w, data=pixels.reshape(-1).copy()
+    )
+
+
+def _decode(encoded: Any) -> np.ndarray:
+    return decode_jpeg(encoded) if isinstance(encoded, bytes) else image_to_rgb(encoded)
 
 
 def _pose(t: float) -> np.ndarray:

@@ -22,6 +22,9 @@ from flint.core.heads import HeadBank
 from flint.core.interfaces import Backbone, Head
 from flint.core.ipm import GroundProjector
 
+#: Environment variables that cap the instruction sets of ATen, MKL and oneDNN (OpenVINO's
+#: CPU plugin included), e.g. to time an AVX2-only CPU on a newer one (docs/speed.md).
+ISA_LIMIT_VARIABLES = ("ATEN_CPU_CAPABILITY", "MKL_ENABLE_INSTRUCTIONS", "ONEDNN_MAX_CPU_ISA")
 CPU_FEATURES = ("avx2", "avx512f", "avx512_vnni", "avx512_bf16", "amx_bf16", "amx_int8")
 
 
@@ -135,6 +138,7 @@ def machine() -> dict[str, Any]:
         "cores": os.cpu_count(),
         "features": [f for f in CPU_FEATURES if f in _cpu_flags()],
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "isa_limits": {v: os.environ[v] for v in ISA_LIMIT_VARIABLES if os.environ.get(v)},
         "python": platform.python_version(),
         "torch": torch.__version__,
         "load_average_1min": os.getloadavg()[0],

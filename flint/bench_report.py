@@ -46,7 +46,7 @@ def report(m: Measurements) -> dict[str, Any]:
         "flint_version": __version__,
         "machine": m.machine,
         "options": vars(m.options),
-        "frames": "synthetic JPEG frames, decoded every frame",
+        "frames": f"synthetic {m.options.frame_encoding} frames, decoded every frame",
         "backbone": m.backbone,
         "heads": m.heads,
         "matmul_fp32": {
@@ -129,11 +129,12 @@ def _header(rep: dict[str, Any]) -> str:
             f"{b['gflop_per_frame']:.1f} GFLOP/frame; batch {o['batch']}",
             f"{h['count']} heads {h['layers']}, weights {h['weights']}, "
             f"{h['gflop_per_head']:.2f} GFLOP each, {h['precision']}",
-            f"{o['frames']} synthetic {o['image_size'][1]}x{o['image_size'][0]} JPEG frames x "
+            f"{o['frames']} synthetic {o['image_size'][1]}x{o['image_size'][0]} "
+            f"{o['frame_encoding']} frames x "
             f"{o['repeats']} repeats (after {o['warmup']} warm-up batches); ms per frame, "
             "min / median over repeats",
             f"machine: {mach['cpu']}, {mach['cores']} cores ({', '.join(mach['features'])}), "
-            f"load {mach['load_average_1min']:.1f}",
+            f"load {mach['load_average_1min']:.1f}" + _isa_limits(mach.get("isa_limits", {})),
             f"fp32 matmul {o['matmul_size']}^3: {rates}",
         ]
     )
@@ -188,6 +189,13 @@ _DERIVED = [
     ),
     ("build s", lambda v: f"{v['build_s']:.1f}"),
 ]
+
+
+def _isa_limits(limits: dict[str, str]) -> str:
+    if not limits:
+        return ""
+    capped = ", ".join(f"{k}={v}" for k, v in limits.items())
+    return f"\ninstruction sets CAPPED by {capped}: figures are for such a CPU, not this one"
 
 
 def _heads_text(rep: dict[str, Any]) -> str:

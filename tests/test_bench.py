@@ -301,3 +301,17 @@ def test_live_sources_are_never_read_ahead() -> None:
         ListFrameSource(_frames(3), live=True), prefetch=4
     )
     assert summary.frames == 3 and "source_wait" not in summary.stages_ms
+
+
+def test_synthetic_raw_frames_decode_to_the_same_images() -> None:
+    def first(encoding: str) -> np.ndarray:
+        source = SyntheticFrameSource(SyntheticConfig(image_size=[48, 64], encoding=encoding))
+        return next(iter(source.frames())).image
+
+    assert np.array_equal(first("bgr8"), first("rgb8"))
+    assert np.abs(first("jpeg").astype(int) - first("rgb8")).mean() < 8  # lossy, but alike
+
+
+def test_unknown_synthetic_encoding_is_a_config_error() -> None:
+    with pytest.raises(ConfigError, match="jpeg, bgr8, rgb8"):
+        SyntheticFrameSource(SyntheticConfig(encoding="png"))
