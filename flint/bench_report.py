@@ -201,7 +201,8 @@ def _isa_limits(limits: dict[str, str]) -> str:
 def _heads_text(rep: dict[str, Any]) -> str:
     lines = []
     for t, c in rep["head_costs_ms"].items():
-        lines.append(f"heads at {t} threads, one frame, {_head_costs_text(c)} (target <= 1 ms)")
+        target = " (target <= 1 ms)" if len(c["alone_ms"]) > 1 else ""
+        lines.append(f"heads at {t} threads, one frame, {_head_costs_text(c)}{target}")
         if "fp32" in c:
             lines.append(
                 f"  the same at fp32: {_head_costs_text(c['fp32'])}; largest probability "
@@ -213,6 +214,8 @@ def _heads_text(rep: dict[str, Any]) -> str:
 def _head_costs_text(c: dict[str, Any]) -> str:
     alone = next(iter(c["alone_ms"].values()))
     precision = f"head_precision={c['precision']}: " if "precision" in c else ""
+    if len(c["alone_ms"]) < 2:
+        return f"{precision}one head {_pair(alone)} ms (extra-head cost: time heads=2 or more)"
     return (
         f"{precision}one head alone {_pair(alone)} ms, {len(c['alone_ms'])} fused "
         f"{_pair(c['fused_ms'])} ms; each extra head {_pair(c['marginal_ms'], '{:.3f}')} ms + its "
