@@ -39,6 +39,8 @@ cosine_frames: 2
 out: ''
 # Folder for the sinks' output and random weights ('' = a temporary folder, removed after).
 scratch: ''
+# Also profile the eager backbone: ms and GFLOP/s per operator kind (matmul, attention, ...).
+breakdown: false
 progress: true
 log_level: WARNING
 

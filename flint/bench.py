@@ -24,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from flint.bench_frames import SyntheticConfig, SyntheticFrameSource
 from flint.bench_measure import backbone_flops, head_costs, head_flops, machine, matmul_gflops
+from flint.bench_ops import op_breakdown
 from flint.core.errors import ConfigError, PluginError
 from flint.core.heads import HeadBank, MLPHead
 from flint.core.interfaces import Backbone, CostmapSink
@@ -81,6 +82,8 @@ class BenchOptions:
     """Write the JSON report to this path (empty = print only)."""
     scratch: str = ""
     """Folder for sink output and random weights (empty = a temporary folder, removed)."""
+    breakdown: bool = False
+    """Also profile the eager backbone: ms and GFLOP/s per operator kind (matmul, attention...)."""
     progress: bool = True
     log_level: str = "WARNING"
 
@@ -148,6 +151,8 @@ class Measurements:
     machine: dict[str, Any]
     failed: dict[str, str] = field(default_factory=dict)
     """Runtimes that could not be built or run here, with the reason (not timed)."""
+    backbone_ops: dict[str, dict[str, float]] = field(default_factory=dict)
+    """``breakdown=true``: the eager backbone's ms and GFLOP/s per operator kind."""
 
 
 def run_bench(registry: Registry, cfg: DictConfig) -> Measurements:
@@ -176,7 +181,13 @@ def run_bench(registry: Registry, cfg: DictConfig) -> Measurements:
         rounds, matmul = time_rounds(variants, pipelines, source, opts)
         projector = GroundProjector(grid, source.camera, source.T_base_camera, base.grid_shape)
         costs = _head_costs(heads, base, source, projector, opts)
-    return Measurements(opts, info, heads_info, variants, rounds, matmul, costs, machine(), failed)
+        ops = {}
+        if opts.breakdown:
+            _set_threads(opts.threads[0])
+            ops = op_breakdown(base)
+    return Measurements(
+        opts, info, heads_info, variants, rounds, matmul, costs, machine(), failed, ops
+    )
 
 
 @contextlib.contextmanager

@@ -34,12 +34,17 @@ def _sdpa_flops(query: Any, key: Any, value: Any, *args: Any, **kwargs: Any) -> 
     return int(sdpa_flop_count(query, key, value))
 
 
-def count_flops(fn: Callable[[torch.Tensor], Any], batch: torch.Tensor) -> int:
-    """FLOPs of one call ``fn(batch)`` (matmuls, convolutions and attention)."""
+def flop_counter() -> Any:
+    """A ``FlopCounterMode`` that also counts CPU flash attention."""
     from torch.utils.flop_counter import FlopCounterMode
 
     mapping = {torch.ops.aten._scaled_dot_product_flash_attention_for_cpu: _sdpa_flops}
-    counter = FlopCounterMode(display=False, custom_mapping=mapping)
+    return FlopCounterMode(display=False, custom_mapping=mapping)
+
+
+def count_flops(fn: Callable[[torch.Tensor], Any], batch: torch.Tensor) -> int:
+    """FLOPs of one call ``fn(batch)`` (matmuls, convolutions and attention)."""
+    counter = flop_counter()
     with torch.inference_mode(), counter:
         fn(batch)
     return int(counter.get_total_flops())

@@ -13,6 +13,7 @@ from typing import Any
 
 from flint import __version__
 from flint.bench import Measurements, Variant
+from flint.bench_ops import as_report, breakdown_text
 from flint.core.timing import format_table
 from flint.runtime import MIN_COSINE, get_runtime
 
@@ -56,8 +57,15 @@ def report(m: Measurements) -> dict[str, Any]:
         "variants": variants,
         "failed": m.failed,
         "head_costs_ms": {str(t): c for t, c in m.head_costs.items()},
+        "backbone_ops": _ops(m),
         "paper_reference": PAPER_REFERENCE,
     }
+
+
+def _ops(m: Measurements) -> dict[str, Any]:
+    if not m.backbone_ops:
+        return {}
+    return as_report(m.backbone_ops, max(m.matmul[m.options.threads[0]]))
 
 
 def _rate(gflops: Sequence[float]) -> dict[str, float]:
@@ -112,7 +120,11 @@ def _stage_order(stage: str) -> tuple[int, str]:
 def format_report(rep: dict[str, Any]) -> str:
     """The human-readable report: header, stage table, rates, heads."""
     failed = [f"not timed: {k}: {why}" for k, why in rep["failed"].items()]
-    parts = [_header(rep), "", _table(rep), *failed, "", _heads_text(rep), _footer(rep)]
+    parts = [_header(rep), "", _table(rep), *failed, "", _heads_text(rep)]
+    if rep.get("backbone_ops"):
+        ops = rep["backbone_ops"]
+        parts += ["", breakdown_text(ops["kinds"], ops["matmul_gflops"]), ""]
+    parts.append(_footer(rep))
     return "\n".join(parts)
 
 
@@ -195,7 +207,10 @@ def _isa_limits(limits: dict[str, str]) -> str:
     if not limits:
         return ""
     capped = ", ".join(f"{k}={v}" for k, v in limits.items())
-    return f"\ninstruction sets CAPPED by {capped}: figures are for such a CPU, not this one"
+    return (
+        f"\ninstruction sets CAPPED by {capped}: torch's figures are for such a CPU, not this "
+        "one; OpenVINO's MLAS matrix multiplies ignore the caps, so its figures are not"
+    )
 
 
 def _heads_text(rep: dict[str, Any]) -> str:

@@ -315,3 +315,15 @@ def test_synthetic_raw_frames_decode_to_the_same_images() -> None:
 def test_unknown_synthetic_encoding_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match="jpeg, bgr8, rgb8"):
         SyntheticFrameSource(SyntheticConfig(encoding="png"))
+
+
+def test_operator_breakdown_accounts_for_the_flops() -> None:
+    from flint.bench_measure import backbone_flops
+    from flint.bench_ops import KINDS, OTHER, breakdown_text, op_breakdown
+
+    backbone = FakeBackbone()
+    ops = op_breakdown(backbone, repeats=1)
+    assert set(ops) <= {*KINDS, OTHER} and ops["matmul (linear)"]["gflop"] > 0
+    assert sum(v["gflop"] for v in ops.values()) * 1e9 == pytest.approx(backbone_flops(backbone))
+    assert all(v["ms"] >= 0 for v in ops.values())
+    assert "of matmul" in breakdown_text(ops, matmul_gflops=100.0)
