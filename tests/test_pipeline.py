@@ -36,6 +36,7 @@ def test_backbone_runs_once_per_frame_for_four_heads() -> None:
     assert backbone.calls == 3
     assert summary.frames == 3 and len(sink.estimates) == 3
     assert 0 < summary.frames_s <= summary.wall_s
+    assert summary.head_precision == "fp32" and "heads at fp32" in summary.table()
     est = sink.estimates[0]
     assert set(est.probabilities) == set(est.costmaps) == {"h0", "h1", "h2", "h3"}
     assert {"source", "preprocess", "backbone", "heads", "ipm", "sink:recording"} <= set(

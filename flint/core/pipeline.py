@@ -54,6 +54,8 @@ class RunSummary:
     """The frame loop alone: from asking for the first frame to the last sink write."""
     stages_ms: dict[str, dict[str, float]] = field(default_factory=dict)
     interrupted: bool = False
+    head_precision: str = "fp32"
+    """The precision the fused heads ran at (``auto`` resolved)."""
 
     @property
     def fps(self) -> float:
@@ -69,6 +71,7 @@ class RunSummary:
             "fps": self.fps,
             "stages_ms": self.stages_ms,
             "interrupted": self.interrupted,
+            "head_precision": self.head_precision,
         }
 
     def table(self) -> str:
@@ -79,7 +82,8 @@ class RunSummary:
         head = f"{self.frames} frames in {self.wall_s:.2f} s ({self.fps:.1f} frames/s)"
         skips = ", ".join(f"{k}: {v}" for k, v in self.skipped.items()) or "none"
         text = format_table(rows, ["stage", "mean ms", "median ms", "p95 ms", "n"])
-        return f"{head}; skipped: {skips}; dropped: {self.dropped}\n{text}"
+        heads = f"heads at {self.head_precision}"
+        return f"{head}; skipped: {skips}; dropped: {self.dropped}; {heads}\n{text}"
 
 
 class Pipeline:
@@ -184,7 +188,7 @@ class Pipeline:
         asked. ``overlap`` runs the heads, IPM and sinks of a batch on a second thread while
         the backbone encodes the next batch (estimates still reach the sinks in order).
         """
-        summary = RunSummary()
+        summary = RunSummary(head_precision=self.bank.precision)
         t0 = time.perf_counter()
         for sink in self.sinks:
             sink.open()
