@@ -138,8 +138,9 @@ def bf16_is_fast() -> bool:
     supported = getattr(mkldnn, "_is_mkldnn_bf16_supported", None)
     if supported is None or not supported():
         return False
-    x = torch.randn(256, 384)
-    w = torch.randn(384, 1024)
+    gen = torch.Generator().manual_seed(0)  # leave the global RNG alone
+    x = torch.randn(256, 384, generator=gen)
+    w = torch.randn(384, 1024, generator=gen)
     return _best_seconds(x.bfloat16(), w.bfloat16()) * 1.5 < _best_seconds(x, w)
 
 
