@@ -39,7 +39,7 @@ cosine_frames: 2
 out: ''
 # Folder for the sinks' output and random weights ('' = a temporary folder, removed after).
 scratch: ''
-# Also profile the eager backbone: ms and GFLOP/s per operator kind (matmul, attention, ...).
+# Also profile the backbone (eager, and OpenVINO runtimes compared): ms, GFLOP/s per operator kind.
 breakdown: false
 progress: true
 log_level: WARNING

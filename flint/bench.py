@@ -24,7 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from flint.bench_frames import SyntheticConfig, SyntheticFrameSource
 from flint.bench_measure import backbone_flops, head_costs, head_flops, machine, matmul_gflops
-from flint.bench_ops import op_breakdown
+from flint.bench_ops import breakdowns
 from flint.core.errors import ConfigError, PluginError
 from flint.core.heads import HeadBank, MLPHead
 from flint.core.interfaces import Backbone, CostmapSink
@@ -83,7 +83,8 @@ class BenchOptions:
     scratch: str = ""
     """Folder for sink output and random weights (empty = a temporary folder, removed)."""
     breakdown: bool = False
-    """Also profile the eager backbone: ms and GFLOP/s per operator kind (matmul, attention...)."""
+    """Also profile the backbone (eager, and OpenVINO runtimes compared): ms and GFLOP/s per
+    operator kind (matmul, attention, convolution, the rest)."""
     progress: bool = True
     log_level: str = "WARNING"
 
@@ -151,8 +152,8 @@ class Measurements:
     machine: dict[str, Any]
     failed: dict[str, str] = field(default_factory=dict)
     """Runtimes that could not be built or run here, with the reason (not timed)."""
-    backbone_ops: dict[str, dict[str, float]] = field(default_factory=dict)
-    """``breakdown=true``: the eager backbone's ms and GFLOP/s per operator kind."""
+    backbone_ops: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    """``breakdown=true``: per runtime (eager, OpenVINO ones), ms and GFLOP/s per operator kind."""
 
 
 def run_bench(registry: Registry, cfg: DictConfig) -> Measurements:
@@ -184,7 +185,7 @@ def run_bench(registry: Registry, cfg: DictConfig) -> Measurements:
         ops = {}
         if opts.breakdown:
             _set_threads(opts.threads[0])
-            ops = op_breakdown(base)
+            ops = breakdowns(base, opts.runtime)
     return Measurements(
         opts, info, heads_info, variants, rounds, matmul, costs, machine(), failed, ops
     )

@@ -1,15 +1,19 @@
-"""Where an eager backbone's time goes: ms and GFLOP/s per kind of operator.
+"""Where a backbone's time goes: ms and GFLOP/s per kind of operator.
 
 ``flint bench breakdown=true`` profiles the fp32 eager forward (``torch.profiler``, self time
 per ATen operator) and counts its FLOPs per operator (``torch.utils.flop_counter``), then groups
 both into matrix multiplies (linear layers), attention, convolutions and everything else
-(normalisation, activations, copies: no FLOPs counted). It tells which part of the network keeps
-the backbone from the machine's matmul rate.
+(normalisation, activations, copies: no FLOPs counted). For the OpenVINO runtimes being compared
+it does the same with OpenVINO's per-node counters (``PERF_COUNT``) on the same model; there,
+attention and the elementwise operators around it run fused in "Subgraph" nodes, so that kind
+gets the attention FLOPs and its rate is a lower bound for the attention itself. It tells which
+part of the network keeps the backbone from the machine's matmul rate.
 """
 
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable
 from typing import Any
 
 import torch
@@ -17,13 +21,26 @@ import torch
 from flint.bench_measure import flop_counter
 from flint.core.interfaces import Backbone
 
+MATMUL, ATTENTION, CONVOLUTION = "matmul (linear)", "attention", "convolution"
+OTHER = "other (norms, activations, copies)"
+FUSED = "attention + fused elementwise"
+
 #: ATen operators (profiler names and FLOP-counter packet names) of each kind.
 KINDS: dict[str, tuple[str, ...]] = {
-    "matmul (linear)": ("addmm", "mm", "bmm", "baddbmm"),
-    "attention": ("_scaled_dot_product_flash_attention_for_cpu",),
-    "convolution": ("convolution", "mkldnn_convolution", "_convolution"),
+    MATMUL: ("addmm", "mm", "bmm", "baddbmm"),
+    ATTENTION: ("_scaled_dot_product_flash_attention_for_cpu",),
+    CONVOLUTION: ("convolution", "mkldnn_convolution", "_convolution"),
 }
-OTHER = "other (norms, activations, copies)"
+
+#: OpenVINO CPU node types of each kind (executed-graph names).
+OPENVINO_KINDS: dict[str, tuple[str, ...]] = {
+    MATMUL: ("FullyConnected", "MatMul"),
+    FUSED: ("Subgraph", "ScaledDotProductAttention", "MHA", "Softmax"),
+    CONVOLUTION: ("Convolution", "GroupConvolution"),
+}
+
+#: FLOPs of which eager kind each OpenVINO kind is credited with.
+_OPENVINO_FLOPS = {MATMUL: MATMUL, FUSED: ATTENTION, CONVOLUTION: CONVOLUTION}
 
 
 def _kind(op: str) -> str:
@@ -34,28 +51,77 @@ def _kind(op: str) -> str:
     return OTHER
 
 
+def _openvino_kind(node_type: str) -> str:
+    for kind, names in OPENVINO_KINDS.items():
+        if node_type in names:
+            return kind
+    return OTHER
+
+
+def flops_by_kind(backbone: Backbone) -> Counter[str]:
+    """FLOPs of one eager forward of one frame, by operator kind."""
+    h, w = backbone.input_size
+    counter = flop_counter()
+    with torch.inference_mode(), counter:
+        backbone.forward(torch.zeros(1, 3, h, w))
+    flops: Counter[str] = Counter()
+    for op, count in counter.get_flop_counts().get("Global", {}).items():
+        flops[_kind(str(op))] += int(count)
+    return flops
+
+
 def op_breakdown(backbone: Backbone, repeats: int = 3) -> dict[str, dict[str, float]]:
     """Per kind: ``ms`` per frame (profiler self time), ``gflop`` per frame and ``gflops``."""
     from torch.profiler import ProfilerActivity, profile
 
     h, w = backbone.input_size
     batch = torch.zeros(1, 3, h, w)
-    counter = flop_counter()
     with torch.inference_mode():
         backbone.forward(batch)  # warm-up
-        with counter:
-            backbone.forward(batch)
         with profile(activities=[ProfilerActivity.CPU]) as prof:
             for _ in range(repeats):
                 backbone.forward(batch)
-    flops: Counter[str] = Counter()
-    for op, count in counter.get_flop_counts().get("Global", {}).items():
-        flops[_kind(str(op))] += int(count)
     ms: Counter[str] = Counter()
     for event in prof.key_averages():
         ms[_kind(event.key)] += event.self_cpu_time_total / 1e3 / repeats
+    return _table(ms, flops_by_kind(backbone), (*KINDS, OTHER))
+
+
+def openvino_breakdown(
+    backbone: Backbone, precision: str, repeats: int = 3, flops: Counter[str] | None = None
+) -> dict[str, dict[str, float]]:
+    """The same per OpenVINO node kind, for the model compiled at ``precision`` (f32, bf16)."""
+    import openvino as ov
+
+    from flint.runtime import BackboneModule, openvino_model
+
+    h, w = backbone.input_size
+    example = torch.zeros(1, 3, h, w)
+    config = {
+        "INFERENCE_PRECISION_HINT": precision,
+        "INFERENCE_NUM_THREADS": torch.get_num_threads(),
+        "PERFORMANCE_HINT": "LATENCY",
+        "PERF_COUNT": True,
+    }
+    model = openvino_model(BackboneModule(backbone), example)
+    request = ov.Core().compile_model(model, "CPU", config).create_infer_request()
+    data = example.numpy()
+    request.infer({0: data})  # warm-up
+    ms: Counter[str] = Counter()
+    for _ in range(repeats):
+        request.infer({0: data})
+        for node in request.profiling_info:
+            ms[_openvino_kind(node.node_type)] += node.real_time.total_seconds() * 1e3 / repeats
+    eager = flops if flops is not None else flops_by_kind(backbone)
+    credited: Counter[str] = Counter({k: eager[e] for k, e in _OPENVINO_FLOPS.items()})
+    return _table(ms, credited, (*OPENVINO_KINDS, OTHER))
+
+
+def _table(
+    ms: Counter[str], flops: Counter[str], kinds: Iterable[str]
+) -> dict[str, dict[str, float]]:
     out: dict[str, dict[str, float]] = {}
-    for kind in (*KINDS, OTHER):
+    for kind in kinds:
         if ms[kind] <= 0 and flops[kind] == 0:
             continue
         gflop = flops[kind] / 1e9
@@ -67,11 +133,11 @@ def op_breakdown(backbone: Backbone, repeats: int = 3) -> dict[str, dict[str, fl
     return out
 
 
-def breakdown_text(ops: dict[str, dict[str, float]], matmul_gflops: float) -> str:
-    """The breakdown as a table, each kind's rate against the fp32 matmul rate."""
+def breakdown_text(name: str, ops: dict[str, dict[str, float]], matmul_gflops: float) -> str:
+    """One breakdown as a table, each kind's rate against the fp32 matmul rate."""
     total = sum(v["ms"] for v in ops.values()) or 1.0
     rows = [
-        "eager fp32 backbone by operator kind (torch.profiler self time, one frame):",
+        f"{name} by operator kind (profiled, one frame; the sum can differ from the stage time):",
         f"{'kind':<36} {'ms':>8} {'share':>6} {'GFLOP':>6} {'GFLOP/s':>8} {'of matmul':>9}",
     ]
     for kind, v in ops.items():
@@ -82,5 +148,18 @@ def breakdown_text(ops: dict[str, dict[str, float]], matmul_gflops: float) -> st
     return "\n".join(rows)
 
 
-def as_report(ops: dict[str, dict[str, float]], matmul_gflops: float) -> dict[str, Any]:
-    return {"matmul_gflops": matmul_gflops, "kinds": ops}
+def breakdowns(
+    backbone: Backbone, runtimes: Iterable[str], repeats: int = 3
+) -> dict[str, dict[str, dict[str, float]]]:
+    """Eager, and every OpenVINO fp32 / bf16 runtime among ``runtimes``, by operator kind."""
+    out = {"eager": op_breakdown(backbone, repeats)}
+    flops = flops_by_kind(backbone)
+    precisions = {"openvino": "f32", "openvino_bf16": "bf16"}
+    for runtime in dict.fromkeys(runtimes):
+        if runtime in precisions:
+            out[runtime] = openvino_breakdown(backbone, precisions[runtime], repeats, flops)
+    return out
+
+
+def as_report(ops: dict[str, dict[str, dict[str, float]]], matmul_gflops: float) -> dict[str, Any]:
+    return {"matmul_gflops": matmul_gflops, "runtimes": ops}

@@ -123,7 +123,10 @@ def format_report(rep: dict[str, Any]) -> str:
     parts = [_header(rep), "", _table(rep), *failed, "", _heads_text(rep)]
     if rep.get("backbone_ops"):
         ops = rep["backbone_ops"]
-        parts += ["", breakdown_text(ops["kinds"], ops["matmul_gflops"]), ""]
+        for name, kinds in ops["runtimes"].items():
+            title = "eager fp32 backbone" if name == "eager" else f"{name} backbone"
+            parts += ["", breakdown_text(title, kinds, ops["matmul_gflops"])]
+        parts.append("")
     parts.append(_footer(rep))
     return "\n".join(parts)
 

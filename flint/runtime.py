@@ -188,7 +188,8 @@ def _build_ort_int8(
         return _ort_forward(str(int8))
 
 
-def _ov_model(module: BackboneModule, example: torch.Tensor) -> Any:
+def openvino_model(module: BackboneModule, example: torch.Tensor) -> Any:
+    """The OpenVINO model of ``module`` for ``example``'s (static) shape."""
     ov = _require("openvino", "openvino")
     with warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore")
@@ -216,7 +217,7 @@ def _build_ov(
     precision: str,
 ) -> Callable[[BackboneModule, torch.Tensor, list[torch.Tensor]], Forward]:
     def build(module: BackboneModule, example: torch.Tensor, _: list[torch.Tensor]) -> Forward:
-        return _ov_forward(_ov_model(module, example), precision)
+        return _ov_forward(openvino_model(module, example), precision)
 
     return build
 
@@ -229,7 +230,7 @@ def _build_ov_int8(
     transformer = any(isinstance(m, nn.LayerNorm) for m in module.modules())
     model_type = nncf.ModelType.TRANSFORMER if transformer else None
     quantized = nncf.quantize(
-        _ov_model(module, example),
+        openvino_model(module, example),
         nncf.Dataset(calibration, _numpy),
         subset_size=len(calibration),
         model_type=model_type,

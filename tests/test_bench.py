@@ -326,4 +326,4 @@ def test_operator_breakdown_accounts_for_the_flops() -> None:
     assert set(ops) <= {*KINDS, OTHER} and ops["matmul (linear)"]["gflop"] > 0
     assert sum(v["gflop"] for v in ops.values()) * 1e9 == pytest.approx(backbone_flops(backbone))
     assert all(v["ms"] >= 0 for v in ops.values())
-    assert "of matmul" in breakdown_text(ops, matmul_gflops=100.0)
+    assert "of matmul" in breakdown_text("eager", ops, matmul_gflops=100.0)

@@ -176,3 +176,19 @@ def test_synthetic_calibration_images_are_uint8_rgb() -> None:
     images = synthetic_images((40, 56), count=3)
     assert len(images) == 3 and all(i.shape == (40, 56, 3) and i.dtype == np.uint8 for i in images)
     assert images[0].std() > 5  # texture, not flat colour
+
+
+def test_breakdown_splits_a_vit_into_matmuls_attention_and_the_rest(tiny: TinyDinoV3) -> None:
+    pytest.importorskip("openvino", reason="the OpenVINO breakdown needs openvino")
+    from flint.bench_measure import backbone_flops
+    from flint.bench_ops import ATTENTION, FUSED, MATMUL, OTHER, breakdowns
+
+    ops = breakdowns(tiny, ["eager", "openvino", "onnxruntime"], repeats=1)
+    assert set(ops) == {"eager", "openvino"}  # onnxruntime has no per-node profile here
+    eager, ov = ops["eager"], ops["openvino"]
+    assert eager[MATMUL]["gflop"] > 0 and eager[ATTENTION]["gflop"] > 0
+    total = sum(v["gflop"] for v in eager.values()) * 1e9
+    assert total == pytest.approx(backbone_flops(tiny))
+    assert ov[MATMUL]["gflop"] == eager[MATMUL]["gflop"] and ov[FUSED]["gflop"] > 0
+    assert all(v["ms"] > 0 for v in (eager[MATMUL], eager[ATTENTION], ov[MATMUL]))
+    assert eager[OTHER]["gflop"] == 0
