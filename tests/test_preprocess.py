@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 import torch
 
+from flint.core.errors import FrameError
 from flint.core.interfaces import resize_rgb
 from flint.testing import FakeBackbone
 
@@ -48,3 +50,16 @@ def test_normalisation_is_mean_std_in_unit_range() -> None:
     mean = torch.tensor(backbone.mean).view(3, 1, 1)
     std = torch.tensor(backbone.std).view(3, 1, 1)
     assert torch.allclose(batch[0], (rgb - mean) / std, atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("image", "message"),
+    [
+        (np.zeros((96, 128), np.uint8), r"\(H, W, 3\) uint8"),
+        (np.zeros((96, 128, 4), np.uint8), "4 channels"),
+        (np.zeros((96, 128, 3), np.float32), "float32"),
+    ],
+)
+def test_images_that_are_not_rgb8_are_a_frame_error(image: np.ndarray, message: str) -> None:
+    with pytest.raises(FrameError, match=message):
+        FakeBackbone().preprocess([image])

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from flint.core.errors import FrameError
 from flint.core.types import Estimate, FeatureGrid, Frame, PatchLabels
 
 if TYPE_CHECKING:
@@ -36,6 +37,14 @@ def resize_rgb(image: np.ndarray, size: tuple[int, ...]) -> torch.Tensor:
     Antialiased bilinear on the uint8 pixels (torch's vectorised kernel): about 3x faster than
     OpenCV's ``INTER_AREA`` for a 1280x720 -> 512x512 resize, within one grey level of it.
     """
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3:
+        got = f"{image.dtype} {image.shape}" if isinstance(image, np.ndarray) else type(image)
+        raise FrameError(f"backbones take (H, W, 3) uint8 RGB images, got {got}")
+    if image.shape[2] != 3:
+        raise FrameError(
+            f"backbones take 3-channel RGB images, got {image.shape[2]} channels "
+            "(convert grayscale / RGBA first, e.g. flint.io.ros_convert.image_to_rgb)"
+        )
     nchw = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1).unsqueeze(0)
     if tuple(image.shape[:2]) == tuple(size):
         return nchw.contiguous()
