@@ -153,6 +153,17 @@ def test_live_sink_publishes_each_heads_grid_then_the_overlay() -> None:
     assert set(sink.timer.summary_ms()) == {"costmap", "overlay"}, "publish latency per kind"
 
 
+def test_overlay_width_scales_the_published_overlay_down() -> None:
+    est = estimates(1, ("a",))[0]
+    width = est.frame.image.shape[1] // 2
+    sink = MemorySink(MemorySink.Config(overlay_width=width))
+    with sink:
+        sink.write(est)
+    (overlay,) = sink.received("/flint/traversability")
+    h, w = est.frame.image.shape[:2]
+    assert (overlay.width, overlay.height) == (width, round(h * width / w))
+
+
 def test_overlay_topic_empty_publishes_costmaps_only() -> None:
     sink = MemorySink(MemorySink.Config(overlay_topic=""))
     with sink:

@@ -43,6 +43,9 @@ class LiveSinkConfig:
     """OccupancyGrid topic of the first head (latched); further heads go on <costmap_topic>/<head>."""
     overlay_topic: str = "/flint/traversability"
     """rgb8 Image topic of the first head's traversability over the camera image ("" = none)."""
+    overlay_width: int = 640
+    """Width in pixels of the overlay image (aspect kept, never enlarged; 0 = the camera's):
+    a 1280x720 rgb8 image is 2.7 MB a frame on the wire, a 640 wide one a quarter."""
     max_age_s: float = 1.0
     """Publish all-unknown grids when no fresh estimate came for this long (0 = never)."""
 
@@ -110,7 +113,7 @@ class LiveCostmapSink(CostmapSink):
 
     def _write_overlay(self, estimate: Estimate) -> None:
         with self.timer("overlay"):
-            image = head_overlay(estimate)
+            image = head_overlay(estimate, width=self.config.overlay_width)
             if image is None:
                 return
             frame = estimate.frame
