@@ -16,9 +16,9 @@ out: runs/${now:%Y%m%d-%H%M%S}
 batch_size: 1
 # Stop after this many frames (0 = all).
 max_frames: 0
-# Precision of the fused MLP heads: fp32; bf16 (about 3x faster on CPUs with AMX or
+# Precision of the fused MLP heads: fp32; bf16 (2.5-3x faster on CPUs with AMX or
 # AVX512-BF16, probabilities within ~0.002; much slower elsewhere); auto = bf16 where this CPU
-# runs it faster (measured once at start-up), else fp32. See docs/speed.md.
+# has those bf16 units, else fp32. See docs/speed.md.
 head_precision: auto
 # Decode this many frames ahead on a second thread (replay only; 0 = off).
 prefetch: 0

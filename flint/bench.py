@@ -185,7 +185,7 @@ def run_bench(registry: Registry, cfg: DictConfig) -> Measurements:
         ops = {}
         if opts.breakdown:
             _set_threads(opts.threads[0])
-            ops = breakdowns(base, opts.runtime)
+            ops = breakdowns(base, [v.runtime for v in variants], failed)
     return Measurements(
         opts, info, heads_info, variants, rounds, matmul, costs, machine(), failed, ops
     )
@@ -201,9 +201,12 @@ def _scratch(path: str) -> Iterator[Path]:
         yield Path(tmp)
 
 
+_DEFAULT_THREADS = torch.get_num_threads()
+
+
 def _set_threads(threads: int) -> None:
-    if threads > 0:
-        torch.set_num_threads(threads)
+    """``threads`` intra-op threads; 0 = torch's default for this machine."""
+    torch.set_num_threads(threads if threads > 0 else _DEFAULT_THREADS)
 
 
 def build_backbone(

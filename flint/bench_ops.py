@@ -149,15 +149,27 @@ def breakdown_text(name: str, ops: dict[str, dict[str, float]], matmul_gflops: f
 
 
 def breakdowns(
-    backbone: Backbone, runtimes: Iterable[str], repeats: int = 3
+    backbone: Backbone,
+    runtimes: Iterable[str],
+    failed: dict[str, str] | None = None,
+    repeats: int = 3,
 ) -> dict[str, dict[str, dict[str, float]]]:
-    """Eager, and every OpenVINO fp32 / bf16 runtime among ``runtimes``, by operator kind."""
+    """Eager, and every OpenVINO fp32 / bf16 runtime among ``runtimes``, by operator kind.
+
+    A runtime that cannot be profiled is left out, its reason recorded in ``failed`` under
+    ``breakdown:<runtime>``; the other breakdowns (and the caller's timings) are kept.
+    """
     out = {"eager": op_breakdown(backbone, repeats)}
     flops = flops_by_kind(backbone)
     precisions = {"openvino": "f32", "openvino_bf16": "bf16"}
     for runtime in dict.fromkeys(runtimes):
-        if runtime in precisions:
+        if runtime not in precisions:
+            continue
+        try:
             out[runtime] = openvino_breakdown(backbone, precisions[runtime], repeats, flops)
+        except Exception as exc:
+            if failed is not None:
+                failed[f"breakdown:{runtime}"] = f"{type(exc).__name__}: {str(exc)[:200]}"
     return out
 
 

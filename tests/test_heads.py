@@ -149,7 +149,20 @@ def test_auto_precision_resolves_to_what_this_cpu_runs_faster(monkeypatch) -> No
     assert bank.precision == "bf16" and bank._w1.dtype == torch.bfloat16
 
 
-def test_bf16_probe_gives_a_stable_answer() -> None:
-    from flint.core.heads import bf16_is_fast
+def test_bf16_units_are_detected_from_the_instruction_sets(monkeypatch) -> None:
+    from flint.core import heads
 
-    assert bf16_is_fast() is bf16_is_fast()  # measured once per process
+    def decide(onednn: bool, amx: bool, avx512_bf16: bool) -> bool:
+        monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: onednn)
+        monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx)
+        monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: avx512_bf16)
+        heads.bf16_is_fast.cache_clear()
+        return heads.bf16_is_fast()
+
+    try:
+        assert decide(True, True, False) and decide(True, False, True)
+        assert not decide(True, False, False)  # AVX-512 without bf16 units: emulated, slow
+        assert not decide(False, True, True)  # oneDNN capped (ONEDNN_MAX_CPU_ISA) or lacking
+    finally:
+        monkeypatch.undo()
+        heads.bf16_is_fast.cache_clear()

@@ -97,6 +97,14 @@ def test_cost_rounding_and_unknown() -> None:
     assert probability_to_cost(p).tolist() == [[0, 100, 50, -1]]
 
 
+def test_cost_is_unknown_for_any_non_finite_probability_and_exact_elsewhere() -> None:
+    p = np.array([np.inf, -np.inf, np.nan, -0.5, 1.5, 0.295, 0.005])
+    assert probability_to_cost(p).tolist() == [-1, -1, -1, 100, 0, 70, 100]
+    grid = np.linspace(0.0, 1.0, 1001)
+    expected = [round(100 * (1 - v)) for v in grid]  # Python rounds half to even, as np.rint
+    assert probability_to_cost(grid).tolist() == expected
+
+
 def test_linear_interpolation_stays_between_patch_values() -> None:
     cam, T = level_camera()
     probs = unique_probs()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import cv2
 import numpy as np
 import pytest
@@ -40,16 +42,33 @@ def test_same_size_image_is_passed_through_unchanged() -> None:
     assert np.array_equal(out[0].permute(1, 2, 0).numpy(), image)
 
 
+class _ImageNetBackbone(FakeBackbone):
+    mean = (0.485, 0.456, 0.406)
+    std = (0.229, 0.224, 0.225)
+
+
 def test_normalisation_is_mean_std_in_unit_range() -> None:
-    backbone = FakeBackbone()
+    backbone = _ImageNetBackbone()
     h, w = backbone.input_size
     image = _smooth_image(h, w)
     batch = backbone.preprocess([image, image[::-1].copy()])
     assert batch.shape == (2, 3, h, w) and batch.dtype == torch.float32
     rgb = torch.from_numpy(image).permute(2, 0, 1).float() / 255.0
-    mean = torch.tensor(backbone.mean).view(3, 1, 1)
-    std = torch.tensor(backbone.std).view(3, 1, 1)
+    mean = torch.tensor([0.485, 0.456, 0.406]).view(3, 1, 1)
+    std = torch.tensor([0.229, 0.224, 0.225]).view(3, 1, 1)
     assert torch.allclose(batch[0], (rgb - mean) / std, atol=1e-5)
+    assert torch.allclose(batch[1], (rgb.flip(1) - mean) / std, atol=1e-5)
+
+
+def test_empty_and_read_only_inputs() -> None:
+    backbone = FakeBackbone()
+    with pytest.raises(FrameError, match="at least one image"):
+        backbone.preprocess([])
+    image = _smooth_image(*backbone.input_size)
+    image.flags.writeable = False  # e.g. a view of a message buffer
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert backbone.preprocess([image]).shape[0] == 1
 
 
 @pytest.mark.parametrize(

@@ -216,10 +216,10 @@ def test_overlay_of_finite_probabilities_matches_upsampling_the_probabilities():
     from flint.core.overlay import _colour
 
     image = np.random.default_rng(1).integers(0, 256, (40, 60, 3), dtype=np.uint8)
-    # Within [0, 0.5] the colour scale is linear, so upsampling the patch colours (the fast path)
-    # must equal upsampling the probabilities and colouring them, up to uint8 rounding.
-    probs = np.array([[0.0, 0.25, 0.1], [0.5, 0.4, 0.05]], np.float32)
+    # Patches from 0 to 1 side by side: between them the colour must pass through the scale's
+    # near-white midpoint, as colouring the upsampled probabilities does.
+    probs = np.array([[0.0, 1.0, 0.1], [0.5, 0.9, 0.0]], np.float32)
     dense = cv2.resize(probs, (60, 40), interpolation=cv2.INTER_LINEAR)
     expected = cv2.addWeighted(image, 0.5, _colour(dense), 0.5, 0.0).astype(int)
     out = traversability_overlay(image, probs).astype(int)
-    assert np.abs(out - expected).max() <= 2
+    assert np.abs(out - expected).max() <= 3

@@ -192,3 +192,16 @@ def test_breakdown_splits_a_vit_into_matmuls_attention_and_the_rest(tiny: TinyDi
     assert ov[MATMUL]["gflop"] == eager[MATMUL]["gflop"] and ov[FUSED]["gflop"] > 0
     assert all(v["ms"] > 0 for v in (eager[MATMUL], eager[ATTENTION], ov[MATMUL]))
     assert eager[OTHER]["gflop"] == 0
+
+
+def test_a_breakdown_that_fails_is_recorded_not_raised(tiny: TinyDinoV3, monkeypatch) -> None:
+    from flint import bench_ops
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("no CPU plugin")
+
+    monkeypatch.setattr(bench_ops, "openvino_breakdown", broken)
+    failed: dict[str, str] = {}
+    ops = bench_ops.breakdowns(tiny, ["eager", "openvino_bf16"], failed, repeats=1)
+    assert set(ops) == {"eager"}
+    assert failed == {"breakdown:openvino_bf16": "RuntimeError: no CPU plugin"}

@@ -8,7 +8,6 @@ not another pass over the features.
 from __future__ import annotations
 
 import functools
-import time
 from collections.abc import Mapping
 
 import torch
@@ -65,9 +64,10 @@ class HeadBank:
     """Evaluates named heads on one feature grid; MLP heads of equal D run as one fused op.
 
     ``precision``: ``"fp32"``; ``"bf16"`` (the fused heads in bfloat16 with fp32 outputs: on CPUs
-    with AMX or AVX512-BF16 about 2.5x faster, probabilities within ~0.002 of fp32, see
+    with AMX or AVX512-BF16 2.5-3x faster, probabilities within ~0.002 of fp32, see
     docs/speed.md; much slower on CPUs without bf16 units); or ``"auto"``: bf16 where
-    :func:`bf16_is_fast` finds it faster on this CPU, else fp32. ``self.precision`` is the one used.
+    :func:`bf16_is_fast` finds bf16 units on this CPU, else fp32. ``self.precision`` is the one
+    used.
     """
 
     def __init__(self, heads: Mapping[str, Head], *, precision: str = "fp32") -> None:
@@ -85,6 +85,8 @@ class HeadBank:
         self._w1 = self._b1 = self._w2 = self._b2 = torch.empty(0)
         if mlps:
             self._stack([m.mlp for m in mlps.values()])
+        else:
+            self.precision = "fp32"  # nothing fused: every head runs its own fp32 logits
 
     def _stack(self, mlps: list[TraversabilityMLP]) -> None:
         dtype = torch.bfloat16 if self.precision == "bf16" else torch.float32
@@ -129,27 +131,15 @@ def _fusable(mlps: dict[str, MLPHead]) -> dict[str, MLPHead]:
 
 @functools.cache
 def bf16_is_fast() -> bool:
-    """Whether a head-sized bf16 matmul beats fp32 by 1.5x on this CPU (AMX / AVX512-BF16).
+    """Whether this CPU has bf16 matrix units that oneDNN may use (AMX or AVX512-BF16).
 
-    Measured once per process (a few ms where bf16 is native; where it is emulated, the bf16
-    side takes tens of ms once); CPUs that oneDNN says lack bf16 are not measured at all.
+    Decided from the instruction sets, not by timing, so ``auto`` picks the same precision on
+    every run of a machine. oneDNN's own check comes first: it honours ``ONEDNN_MAX_CPU_ISA``,
+    so a capped run (docs/speed.md) gets fp32 as a CPU without those units would.
     """
-    mkldnn = getattr(torch.ops, "mkldnn", None)
-    supported = getattr(mkldnn, "_is_mkldnn_bf16_supported", None)
+    supported = getattr(getattr(torch.ops, "mkldnn", None), "_is_mkldnn_bf16_supported", None)
     if supported is None or not supported():
         return False
-    gen = torch.Generator().manual_seed(0)  # leave the global RNG alone
-    x = torch.randn(256, 384, generator=gen)
-    w = torch.randn(384, 1024, generator=gen)
-    return _best_seconds(x.bfloat16(), w.bfloat16()) * 1.5 < _best_seconds(x, w)
-
-
-def _best_seconds(x: torch.Tensor, w: torch.Tensor, repeats: int = 5) -> float:
-    best = float("inf")
-    with torch.inference_mode():
-        torch.mm(x, w)
-        for _ in range(repeats):
-            start = time.perf_counter()
-            torch.mm(x, w)
-            best = min(best, time.perf_counter() - start)
-    return best
+    cpu = torch.cpu
+    checks = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+    return any(bool(getattr(cpu, name, lambda: False)()) for name in checks)

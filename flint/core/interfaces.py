@@ -34,8 +34,9 @@ class NoOptions:
 def resize_rgb(image: np.ndarray, size: tuple[int, ...]) -> torch.Tensor:
     """An ``(H, W, 3)`` uint8 image as a ``(1, 3, h, w)`` uint8 tensor of ``size`` (h, w).
 
-    Antialiased bilinear on the uint8 pixels (torch's vectorised kernel): about 3x faster than
-    OpenCV's ``INTER_AREA`` for a 1280x720 -> 512x512 resize, within one grey level of it.
+    Antialiased bilinear on the uint8 pixels (torch's vectorised kernel): downscaling a
+    1280x720 frame to 512x512 is about 3x faster than OpenCV's ``INTER_AREA`` and within about
+    one grey level of it (tested); enlarging a smaller image is plain bilinear.
     """
     if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3:
         got = f"{image.dtype} {image.shape}" if isinstance(image, np.ndarray) else type(image)
@@ -45,7 +46,8 @@ def resize_rgb(image: np.ndarray, size: tuple[int, ...]) -> torch.Tensor:
             f"backbones take 3-channel RGB images, got {image.shape[2]} channels "
             "(convert grayscale / RGBA first, e.g. flint.io.ros_convert.image_to_rgb)"
         )
-    nchw = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1).unsqueeze(0)
+    pixels = np.ascontiguousarray(image) if image.flags.writeable else image.copy()
+    nchw = torch.from_numpy(pixels).permute(2, 0, 1).unsqueeze(0)
     if tuple(image.shape[:2]) == tuple(size):
         return nchw.contiguous()
     return F.interpolate(nchw, size=tuple(size), mode="bilinear", antialias=True)
@@ -99,6 +101,8 @@ class Backbone(Plugin):
         Downscaling is antialiased (bilinear with a widened kernel, as PIL does), on the uint8
         pixels; the normalisation ``(x / 255 - mean) / std`` is one multiply-add.
         """
+        if not images:
+            raise FrameError("preprocess needs at least one image")
         size = tuple(self.input_size)
         batch = torch.cat([resize_rgb(img, size) for img in images])
         scale = torch.tensor([1.0 / (255.0 * s) for s in self.std]).view(1, 3, 1, 1)

@@ -112,8 +112,8 @@ def project_to_patches(
 
 def probability_to_cost(p: np.ndarray) -> np.ndarray:
     """OccupancyGrid cost ``round(100 (1 - p))`` as int8, -1 where p is NaN."""
-    cost = np.rint(100.0 - 100.0 * np.clip(p, 0.0, 1.0))
-    return np.where(np.isnan(cost), UNKNOWN, cost).astype(np.int8)
+    cost = np.rint(100.0 * (1.0 - np.clip(p, 0.0, 1.0)))
+    return np.where(np.isfinite(p), cost, UNKNOWN).astype(np.int8)
 
 
 class GroundProjector:

@@ -62,10 +62,11 @@ def traversability_overlay(
         raise FrameError(f"overlay needs (h, w) patch probabilities, got shape {probs.shape}")
     height, width = image.shape[:2]
     if np.isfinite(probs).all():
-        # Colour the patches, then upsample the colours: a few hundred LUT entries instead of a
-        # full-resolution float image (the scale is linear between its stops, so it looks alike).
-        patches = _colour(np.clip(probs, 0.0, 1.0))
-        colour = cv2.resize(patches, (width, height), interpolation=cv2.INTER_LINEAR)
+        # Quantise at patch resolution and upsample the one-channel uint8 index (not a float
+        # image), then colour it: the colour of the interpolated probability, to half a level.
+        index = cv2.convertScaleAbs(np.clip(probs, 0.0, 1.0), alpha=255.0)
+        dense_index = cv2.resize(index, (width, height), interpolation=cv2.INTER_LINEAR)
+        colour = cv2.LUT(cv2.merge([dense_index, dense_index, dense_index]), _TABLE)
         return cv2.addWeighted(image, 1.0 - alpha, colour, alpha, 0.0)
     dense, known = _upsample(probs, width, height)
     out = cv2.addWeighted(image, 1.0 - alpha, _colour(dense), alpha, 0.0)
@@ -114,9 +115,14 @@ def head_overlay(estimate: Estimate, head: str | None = None, width: int = 0) ->
     width = width if 0 < width < image.shape[1] else 0
     key = (head, width)
     if key not in estimate.overlays:
-        if width:
-            height = max(1, round(image.shape[0] * width / image.shape[1]))
-            image = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
         probs = np.asarray(estimate.probabilities[head])
-        estimate.overlays[key] = traversability_overlay(image, probs)
+        estimate.overlays[key] = traversability_overlay(scaled_image(image, width), probs)
     return estimate.overlays[key]
+
+
+def scaled_image(image: np.ndarray, width: int) -> np.ndarray:
+    """``image`` scaled to ``width`` pixels (aspect kept) if that is smaller; else itself."""
+    if not 0 < width < image.shape[1]:
+        return image
+    height = max(1, round(image.shape[0] * width / image.shape[1]))
+    return cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)

@@ -11,7 +11,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from flint.core.interfaces import CostmapSink
-from flint.core.overlay import head_overlay, label_probabilities, traversability_overlay
+from flint.core.overlay import (
+    head_overlay,
+    label_probabilities,
+    scaled_image,
+    traversability_overlay,
+)
 from flint.core.types import Estimate
 from flint.io import ros_convert as rc
 from flint.io.live_sink import head_topics
@@ -34,8 +39,8 @@ class Rosbag2Sink(CostmapSink):
         overlay_every: int = 1
         """Write the overlay image every n-th frame (0 = never): it is most of the sink's cost."""
         overlay_width: int = 640
-        """Width in pixels of the overlay image (aspect kept, never enlarged; 0 = the camera's):
-        a 1280x720 rgb8 image is 2.7 MB a frame to copy and store, a 640 wide one a quarter."""
+        """Width in pixels of the overlay and label images (aspect kept, never enlarged; 0 = the
+        camera's): a 1280x720 rgb8 image is 2.7 MB a frame to copy and store, 640 wide a quarter."""
         labels_topic: str = "/flint/labels"
         """Image topics <labels_topic>/<strategy> of label strategies previewed on the stream."""
         overwrite: bool = False
@@ -79,7 +84,8 @@ class Rosbag2Sink(CostmapSink):
             image = rc.rgb_to_image_msg(overlay, frame.stamp_ns, frame.frame_id, writer.typestore)
             writer.write(self.config.overlay_topic, image, frame.stamp_ns)
         for strategy, labels in estimate.labels.items():
-            painted = traversability_overlay(frame.image, label_probabilities(labels.labels))
+            image = scaled_image(frame.image, self.config.overlay_width)
+            painted = traversability_overlay(image, label_probabilities(labels.labels))
             image = rc.rgb_to_image_msg(painted, frame.stamp_ns, frame.frame_id, writer.typestore)
             writer.write(f"{self.config.labels_topic}/{strategy}", image, frame.stamp_ns)
 

@@ -193,7 +193,8 @@ def _sqlite3_backend(path: Path, typestore: Typestore, chunk_bytes: int) -> _Bac
 
 def ros2_typestore() -> Typestore:
     """The typestore rosbag2 outputs are written with (ROS 2 Jazzy), shared by every writer:
-    rosbags generates each type's serializer on first use, tens of ms per output otherwise."""
+    rosbags generates each type's serializer on first use, tens of ms per output otherwise.
+    Being shared, types registered on a writer's ``typestore`` are seen by every later one."""
     return jazzy_typestore()
 
 
