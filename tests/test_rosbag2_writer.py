@@ -17,7 +17,8 @@ from rosbags.highlevel import AnyReader
 
 from flint.core.errors import ConfigError
 from flint.io import ros_convert as rc
-from flint.io.bag_source import BagSource, SalvagedMcap, has_footer
+from flint.io.bag_reader import SalvagedMcap, has_footer
+from flint.io.bag_source import BagSource
 from flint.io.rosbag2_writer import BagWriter, BagWriterError, ros2_typestore
 
 STAMP = 1_700_000_000 * 10**9

@@ -22,12 +22,9 @@ from flint.core.errors import ConfigError, FrameError, SourceError
 from flint.core.interfaces import FrameSource
 from flint.core.types import CameraModel, Frame
 from flint.io import ros_convert as rc
-from flint.io.bag_reader import BagLog, SalvagedMcap, Undecodable, has_footer, open_bag
+from flint.io.bag_reader import BagLog, Undecodable, open_bag
 from flint.io.ground_truth import GroundTruthMatcher
 from flint.io.tf_tree import NoTfPath, PoseTrack, SkipFrame, TfTree, nearest
-
-# SalvagedMcap and has_footer moved to flint.io.bag_reader; re-exported for existing importers.
-__all__ = ["BagSource", "SalvagedMcap", "has_footer"]
 
 log = logging.getLogger(__name__)
 
