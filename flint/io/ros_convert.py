@@ -140,13 +140,7 @@ def image_to_rgb(msg: Any) -> np.ndarray:
             f"supported encodings: {', '.join(SUPPORTED_ENCODINGS)}"
         )
     channels, code = _ENCODINGS[encoding]
-    h, w, step = int(msg.height), int(msg.width), int(msg.step)
-    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
-    if h <= 0 or w <= 0 or step < w * channels or data.size < step * h:
-        raise FrameError(
-            f"{encoding} image of {w}x{h} with step {step} needs {step * h} bytes, got {data.size}"
-        )
-    pixels = data[: step * h].reshape(h, step)[:, : w * channels].reshape(h, w, channels)
+    pixels = _rows(msg, channels, f"{encoding} image").reshape(int(msg.height), -1, channels)
     if code is None:
         return pixels.copy()
     return cv2.cvtColor(np.ascontiguousarray(pixels), code)
@@ -170,14 +164,20 @@ def label_image_to_array(msg: Any) -> np.ndarray:
             f"supported: {', '.join(_LABEL_ENCODINGS)}"
         )
     dtype = _LABEL_ENCODINGS[encoding].newbyteorder(">" if msg.is_bigendian else "<")
+    rows = _rows(msg, dtype.itemsize, f"{encoding} label image")
+    return np.ascontiguousarray(rows).view(dtype).astype(dtype.newbyteorder("="))
+
+
+def _rows(msg: Any, pixel_bytes: int, what: str) -> np.ndarray:
+    """The ``(H, W * pixel_bytes)`` uint8 pixel rows of a raw ``sensor_msgs/Image``, the
+    ``step`` row padding dropped (a view of the message data)."""
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
-    if h <= 0 or w <= 0 or step < w * dtype.itemsize or data.size < step * h:
+    if h <= 0 or w <= 0 or step < w * pixel_bytes or data.size < step * h:
         raise FrameError(
-            f"{encoding} label image of {w}x{h} with step {step} has {data.size} bytes"
+            f"{what} of {w}x{h} with step {step} needs {step * h} bytes, got {data.size}"
         )
-    rows = data[: step * h].reshape(h, step)[:, : w * dtype.itemsize]
-    return np.ascontiguousarray(rows).view(dtype).reshape(h, w).astype(dtype.newbyteorder("="))
+    return data[: step * h].reshape(h, step)[:, : w * pixel_bytes]
 
 
 def compressed_to_rgb(msg: Any) -> np.ndarray:
