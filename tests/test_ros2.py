@@ -24,7 +24,7 @@ import pytest
 import yaml
 
 from flint.config import compose_config
-from flint.core.errors import ConfigError, SourceError
+from flint.core.errors import ConfigError, PluginError, SourceError
 from flint.core.ipm import GridSpec
 from flint.core.overlay import traversability_overlay
 from flint.core.pipeline import Pipeline
@@ -83,13 +83,16 @@ class MemorySink(LiveCostmapSink):
     class Config(LiveSinkConfig):
         pass
 
-    def _open_transport(self) -> None:
+    def _connect(self) -> None:
         self.sent: list[tuple[str, str, bytes]] = []
 
-    def _publish(self, topic: str, msgtype: str, msg: Any) -> None:
-        self.sent.append((topic, msgtype, bytes(TS.serialize_cdr(msg, msgtype))))
+    def _endpoint(self, topic: str, msgtype: str, spec: Any) -> str:
+        return topic
 
-    def _close_transport(self) -> None:
+    def _send(self, endpoint: Any, msgtype: str, msg: Any) -> None:
+        self.sent.append((endpoint, msgtype, bytes(TS.serialize_cdr(msg, msgtype))))
+
+    def _disconnect(self) -> None:
         pass
 
     def received(self, topic: str) -> list[Any]:
@@ -162,6 +165,11 @@ def test_overlay_width_scales_the_published_overlay_down() -> None:
     (overlay,) = sink.received("/flint/traversability")
     h, w = est.frame.image.shape[:2]
     assert (overlay.width, overlay.height) == (width, round(h * width / w))
+
+
+def test_writing_before_open_is_an_error_naming_the_sink() -> None:
+    with pytest.raises(PluginError, match=r"MemorySink.write called before open\(\)"):
+        MemorySink(MemorySink.Config()).write(estimates(1, ("a",))[0])
 
 
 def test_overlay_topic_empty_publishes_costmaps_only() -> None:

@@ -16,7 +16,7 @@ from flint.core.errors import PluginError
 from flint.io.dds_types import dds_topic_name, type_hash_user_data, wire_type
 from flint.io.live_sink import LiveCostmapSink, LiveSinkConfig
 from flint.io.live_source import LiveRosSource, LiveSourceConfig
-from flint.io.ros_topics import LATCHED, QosSpec, jazzy_typestore
+from flint.io.ros_topics import QosSpec, jazzy_typestore
 
 #: How long a reliable write may block on a full history, and the reader thread's wait step.
 _BLOCK_S = 1.0
@@ -101,30 +101,23 @@ class DdsSink(LiveCostmapSink):
         super().__init__(config, **kwargs)
         _require_cyclonedds("sink")
         self._dds: DdsConnection | None = None
-        self._writers: dict[str, Any] = {}
 
-    def _open_transport(self) -> None:
+    def _connect(self) -> None:
         self._dds = DdsConnection(self.config.domain_id)
-        for topic, (msgtype, spec) in self.topics().items():
-            self._writers[topic] = self._dds.writer(topic, msgtype, spec)
 
-    def _publish(self, topic: str, msgtype: str, msg: Any) -> None:
-        if self._dds is None:
-            raise PluginError(
-                "DdsSink.write called before open(); use the sink as a context manager"
-            )
-        writer = self._writers.get(topic)
-        if writer is None:
-            writer = self._writers[topic] = self._dds.writer(topic, msgtype, LATCHED)
-        writer.write(writer.data_type(msg))
+    def _endpoint(self, topic: str, msgtype: str, spec: QosSpec) -> Any:
+        assert self._dds is not None
+        return self._dds.writer(topic, msgtype, spec)
+
+    def _send(self, endpoint: Any, msgtype: str, msg: Any) -> None:
+        endpoint.write(endpoint.data_type(msg))
 
     def subscriber_count(self, topic: str) -> int:
         """Readers matched to the writer of ``topic`` (0 before open)."""
-        writer = self._writers.get(topic)
+        writer = self._endpoints.get(topic)
         return len(writer.get_matched_subscriptions()) if writer is not None else 0
 
-    def _close_transport(self) -> None:
-        self._writers.clear()
+    def _disconnect(self) -> None:
         self._dds = None
 
 

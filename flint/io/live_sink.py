@@ -18,7 +18,7 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from flint.core.errors import ConfigError
+from flint.core.errors import ConfigError, PluginError
 from flint.core.interfaces import CostmapSink
 from flint.core.overlay import head_overlay
 from flint.core.timing import StageTimer
@@ -68,24 +68,56 @@ class LiveCostmapSink(CostmapSink):
         self.timer = StageTimer()
         self.published: Counter[str] = Counter()
         self._lock = threading.Lock()
+        self._connected = False
+        self._endpoints: dict[str, Any] = {}
         self.staleness = StalenessRule(self.config.max_age_s, clock)
         self._watchdog = StalenessWatchdog(
             self.staleness, self._publish_unknown, self._lock, check_period(self.config.max_age_s)
         )
 
-    # --- transport ------------------------------------------------------------------------
+    # --- transport: what a subclass provides ----------------------------------------------
 
     @abstractmethod
+    def _connect(self) -> None:
+        """Open the connection (a node, a participant)."""
+
+    @abstractmethod
+    def _endpoint(self, topic: str, msgtype: str, spec: QosSpec) -> Any:
+        """A publisher (writer) of ``msgtype`` on ``topic`` with QoS ``spec``."""
+
+    @abstractmethod
+    def _send(self, endpoint: Any, msgtype: str, msg: Any) -> None:
+        """Send one rosbags message on ``endpoint`` now."""
+
+    @abstractmethod
+    def _disconnect(self) -> None:
+        """Release the connection (its endpoints are already dropped)."""
+
+    # --- transport: shared ------------------------------------------------------------------
+
     def _open_transport(self) -> None:
-        """Connect and create the costmap and overlay publishers (``self.topics()``)."""
+        """Connect and create the publishers of ``self.topics()``."""
+        self._connect()
+        self._connected = True
+        self._endpoints = {t: self._endpoint(t, m, q) for t, (m, q) in self.topics().items()}
 
-    @abstractmethod
     def _publish(self, topic: str, msgtype: str, msg: Any) -> None:
-        """Send one rosbags message now; a topic not seen before gets a LATCHED publisher."""
+        """Send one message now; a topic not seen before gets a LATCHED publisher."""
+        if not self._connected:
+            raise PluginError(
+                f"{type(self).__name__}.write called before open(); "
+                "use the sink as a context manager"
+            )
+        endpoint = self._endpoints.get(topic)
+        if endpoint is None:
+            endpoint = self._endpoints[topic] = self._endpoint(topic, msgtype, LATCHED)
+        self._send(endpoint, msgtype, msg)
 
-    @abstractmethod
     def _close_transport(self) -> None:
-        """Release publishers and the connection."""
+        self._endpoints.clear()
+        if self._connected:
+            self._connected = False
+            self._disconnect()
 
     def topics(self) -> dict[str, tuple[str, QosSpec]]:
         """Topics known at open: topic → (message type, QoS)."""

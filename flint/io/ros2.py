@@ -17,7 +17,7 @@ from typing import Any
 from flint.core.errors import PluginError
 from flint.io.live_sink import LiveCostmapSink, LiveSinkConfig
 from flint.io.live_source import LiveRosSource, LiveSourceConfig
-from flint.io.ros_topics import LATCHED, QosSpec, jazzy_typestore
+from flint.io.ros_topics import QosSpec, jazzy_typestore
 
 _SPIN_S = 0.1
 
@@ -103,25 +103,18 @@ class Ros2Sink(LiveCostmapSink):
         super().__init__(config, **kwargs)
         self._rclpy = require_rclpy("sink")
         self._ros: RosNode | None = None
-        self._publishers: dict[str, Any] = {}
 
-    def _open_transport(self) -> None:
+    def _connect(self) -> None:
         self._ros = RosNode(self._rclpy, self.config.node_name)
-        for topic, (msgtype, spec) in self.topics().items():
-            self._publishers[topic] = self._ros.publisher(topic, msgtype, spec)
 
-    def _publish(self, topic: str, msgtype: str, msg: Any) -> None:
-        if self._ros is None:
-            raise PluginError(
-                "Ros2Sink.write called before open(); use the sink as a context manager"
-            )
-        pub = self._publishers.get(topic)
-        if pub is None:
-            pub = self._publishers[topic] = self._ros.publisher(topic, msgtype, LATCHED)
-        pub.publish(bytes(self.typestore.serialize_cdr(msg, msgtype)))
+    def _endpoint(self, topic: str, msgtype: str, spec: QosSpec) -> Any:
+        assert self._ros is not None
+        return self._ros.publisher(topic, msgtype, spec)
 
-    def _close_transport(self) -> None:
-        self._publishers.clear()
+    def _send(self, endpoint: Any, msgtype: str, msg: Any) -> None:
+        endpoint.publish(bytes(self.typestore.serialize_cdr(msg, msgtype)))
+
+    def _disconnect(self) -> None:
         if self._ros is not None:
             self._ros.shutdown()
             self._ros = None
