@@ -188,7 +188,7 @@ class BagConfig:
     compressed_rgb: bool = False
     """Write ``/camera/image_raw/compressed`` (JPEG) instead of raw ``/camera/image_raw``."""
     compress: bool = True
-    """zstd-compress the bag's chunks (lossless; about a third of the raw size)."""
+    """zstd-compress the bag's chunks (lossless; about 7x smaller than raw, see the README)."""
 
 
 @dataclass
