@@ -207,6 +207,7 @@ def test_overlay_width_scales_the_image_down_never_up(tmp_path: Path) -> None:
     assert [(m.width, m.height) for m in full] == [(64, 48)] * 2
     est = estimates[0]
     assert head_overlay(est, width=32) is head_overlay(est, width=32)  # painted once
+    assert list(est.scaled_images) == [32]  # the camera image scaled once for that width
     assert head_overlay(est).shape == (48, 64, 3)
 
 

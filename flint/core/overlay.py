@@ -111,18 +111,22 @@ def head_overlay(estimate: Estimate, head: str | None = None, width: int = 0) ->
     head = head if head is not None else (heads[0] if heads else None)
     if head is None or head not in estimate.probabilities:
         return None
-    image = estimate.frame.image
-    width = width if 0 < width < image.shape[1] else 0
-    key = (head, width)
+    image = camera_image(estimate, width)
+    key = (head, width if image is not estimate.frame.image else 0)
     if key not in estimate.overlays:
         probs = np.asarray(estimate.probabilities[head])
-        estimate.overlays[key] = traversability_overlay(scaled_image(image, width), probs)
+        estimate.overlays[key] = traversability_overlay(image, probs)
     return estimate.overlays[key]
 
 
-def scaled_image(image: np.ndarray, width: int) -> np.ndarray:
-    """``image`` scaled to ``width`` pixels (aspect kept) if that is smaller; else itself."""
+def camera_image(estimate: Estimate, width: int = 0) -> np.ndarray:
+    """The estimate's camera image scaled to ``width`` pixels (aspect kept) if that is smaller,
+    else the image itself; scaled once per estimate and width, for every overlay at that width."""
+    image = estimate.frame.image
     if not 0 < width < image.shape[1]:
         return image
-    height = max(1, round(image.shape[0] * width / image.shape[1]))
-    return cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
+    if width not in estimate.scaled_images:
+        height = max(1, round(image.shape[0] * width / image.shape[1]))
+        scaled = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
+        estimate.scaled_images[width] = scaled
+    return estimate.scaled_images[width]

@@ -190,3 +190,6 @@ class Estimate:
     overlays: dict[tuple[str, int], np.ndarray] = field(default_factory=dict, repr=False)
     """Traversability overlays by (head, width; 0 = full), painted once and shared by every sink (see
     :func:`flint.core.overlay.head_overlay`)."""
+    scaled_images: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
+    """The camera image scaled to a width, made once for every overlay painted at that width (see
+    :func:`flint.core.overlay.camera_image`)."""

@@ -12,9 +12,9 @@ from typing import Any
 
 from flint.core.interfaces import CostmapSink
 from flint.core.overlay import (
+    camera_image,
     head_overlay,
     label_probabilities,
-    scaled_image,
     traversability_overlay,
 )
 from flint.core.types import Estimate
@@ -84,7 +84,7 @@ class Rosbag2Sink(CostmapSink):
             image = rc.rgb_to_image_msg(overlay, frame.stamp_ns, frame.frame_id, writer.typestore)
             writer.write(self.config.overlay_topic, image, frame.stamp_ns)
         for strategy, labels in estimate.labels.items():
-            image = scaled_image(frame.image, self.config.overlay_width)
+            image = camera_image(estimate, self.config.overlay_width)
             painted = traversability_overlay(image, label_probabilities(labels.labels))
             image = rc.rgb_to_image_msg(painted, frame.stamp_ns, frame.frame_id, writer.typestore)
             writer.write(f"{self.config.labels_topic}/{strategy}", image, frame.stamp_ns)
