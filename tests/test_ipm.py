@@ -5,11 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flint.core.ipm import GridSpec, GroundProjector, ground_homography, probability_to_cost
+from flint.core.ipm import GridSpec, GroundProjector, probability_to_cost
 from flint.core.types import CameraModel
 from flint.testing import forward_camera
 
 GRID = (6, 8)  # patch rows, cols of a 96 x 128 image with 16-px patches
+
+
+def ground_homography(camera: CameraModel, T_base_camera: np.ndarray) -> np.ndarray:
+    """3x3 H mapping ground points ``(x, y, 1)`` in base_link to homogeneous pixels (no
+    distortion): the naive reference the projector must improve on behind the camera."""
+    T_camera_base = np.linalg.inv(T_base_camera)
+    R, t = T_camera_base[:3, :3], T_camera_base[:3, 3]
+    return camera.K @ np.column_stack([R[:, 0], R[:, 1], t])
 
 
 def level_camera() -> tuple[CameraModel, np.ndarray]:

@@ -63,13 +63,6 @@ class GridSpec:
 _INTERP = {"nearest": cv2.INTER_NEAREST, "linear": cv2.INTER_LINEAR}
 
 
-def ground_homography(camera: CameraModel, T_base_camera: np.ndarray) -> np.ndarray:
-    """3x3 H mapping ground points ``(x, y, 1)`` in base_link to homogeneous pixels (no distortion)."""
-    T_camera_base = np.linalg.inv(T_base_camera)
-    R, t = T_camera_base[:3, :3], T_camera_base[:3, 3]
-    return camera.K @ np.column_stack([R[:, 0], R[:, 1], t])
-
-
 def cell_centres(spec: GridSpec) -> tuple[np.ndarray, np.ndarray]:
     """Ground coordinates ``(rows, cols)`` x and y of every cell centre of the base grid."""
     rows, cols = spec.shape
