@@ -26,7 +26,7 @@ from flint.bench_frames import SyntheticConfig, SyntheticFrameSource
 from flint.bench_measure import backbone_flops, head_costs, head_flops, machine, matmul_gflops
 from flint.bench_ops import breakdowns
 from flint.core.errors import ConfigError, PluginError
-from flint.core.heads import HeadBank, MLPHead
+from flint.core.heads import MLPHead, resolve_precision
 from flint.core.interfaces import Backbone, CostmapSink
 from flint.core.ipm import GridSpec, GroundProjector
 from flint.core.pipeline import Pipeline
@@ -303,7 +303,7 @@ def _heads_info(heads: dict[str, MLPHead], base: Backbone, precision: str) -> di
     first = next(iter(heads.values()))
     return {
         "count": len(heads),
-        "precision": HeadBank(heads, precision=precision).precision,
+        "precision": resolve_precision(precision),
         "weights": "RANDOM (timing only)",
         "layers": f"{first.feature_dim} -> {first.mlp.fc1.out_features} -> 1 per patch",
         "gflop_per_head": head_flops(first, base.grid_shape) / 1e9,

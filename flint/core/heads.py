@@ -71,13 +71,7 @@ class HeadBank:
     """
 
     def __init__(self, heads: Mapping[str, Head], *, precision: str = "fp32") -> None:
-        if precision not in PRECISIONS:
-            raise ValueError(
-                f"head precision must be one of {', '.join(PRECISIONS)}, got {precision!r}"
-            )
-        if precision == "auto":
-            precision = "bf16" if bf16_is_fast() else "fp32"
-        self.precision = precision
+        self.precision = resolve_precision(precision)
         self.heads = dict(heads)
         mlps = _fusable({n: h for n, h in self.heads.items() if isinstance(h, MLPHead)})
         self._fused_names = list(mlps)
@@ -127,6 +121,17 @@ def _fusable(mlps: dict[str, MLPHead]) -> dict[str, MLPHead]:
         return {}
     first = next(iter(mlps.values())).mlp.fc1.weight.shape
     return {n: h for n, h in mlps.items() if h.mlp.fc1.weight.shape == first}
+
+
+def resolve_precision(precision: str) -> str:
+    """``fp32`` or ``bf16``: ``precision`` checked, ``auto`` decided for this CPU."""
+    if precision not in PRECISIONS:
+        raise ValueError(
+            f"head precision must be one of {', '.join(PRECISIONS)}, got {precision!r}"
+        )
+    if precision == "auto":
+        return "bf16" if bf16_is_fast() else "fp32"
+    return precision
 
 
 @functools.cache
