@@ -117,6 +117,14 @@ class HalfStrategy(LabelStrategy):
         return PatchLabels(lab, self.name)
 
 
+def test_a_strategy_that_needs_the_future_trajectory_cannot_stream() -> None:
+    class Corridor(HalfStrategy):
+        needs_trajectory = True
+
+    with pytest.raises(ValueError, match=r"'corridor' needs the future trajectory.*not built yet"):
+        Pipeline(FakeBackbone(), {}, SPEC, [], {"corridor": Corridor()})
+
+
 def test_label_strategies_run_on_the_stream() -> None:
     backbone = FakeBackbone()
     sink = RecordingSink()

@@ -106,7 +106,8 @@ class Pipeline:
             if strategy.needs_trajectory:
                 raise ValueError(
                     f"label strategy '{name}' needs the future trajectory, which a streaming run "
-                    "does not have; build its labels with `flint label` instead"
+                    "does not have; its labels need an offline pass over a log (`flint label`, "
+                    "not built yet)"
                 )
         self.backbone = backbone
         self.bank = HeadBank(heads, precision=head_precision)
