@@ -12,7 +12,7 @@ OUT=${OUT:-runs/demo}
 rm -rf "$OUT"
 
 "$FLINT" sim record world=forest seed=1 duration=40 out="$OUT/train_log"
-"$FLINT" hltm fit source.path="$OUT/train_log" out="$OUT/heads/hltm.safetensors" every=2
+"$FLINT" hltm fit source.path="$OUT/train_log" out="$OUT/heads/hltm.safetensors" source.every=2
 "$FLINT" sim record world=forest seed=2 duration=20 out="$OUT/test_log"
 "$FLINT" run +head=hltm head.hltm.checkpoint="$OUT/heads/hltm.safetensors" \
     source.path="$OUT/test_log" sink=[mcap,png] out="$OUT/run"

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from flint.core.errors import SourceError
+from flint.core.errors import ConfigError, SourceError
 from flint.core.types import Frame
 from flint.io.bag_source import BagSource
 from flint.io.rosbag2_writer import BagWriter
@@ -73,6 +73,20 @@ def test_camera_mount_repeated_on_tf_counts_as_static(make_bag):
 def test_max_frames(make_bag):
     frames, source = _frames(make_bag(), max_frames=2)
     assert len(frames) == 2 == source.stats.delivered
+
+
+def test_every_nth_image_is_used_and_the_others_are_not_decoded(make_bag, monkeypatch):
+    import flint.io.bag_source as bag_source
+
+    decoded = []
+    decode = bag_source._decode
+    monkeypatch.setattr(bag_source, "_decode", lambda msg, c: decoded.append(1) or decode(msg, c))
+    bag = make_bag()
+    frames, source = _frames(bag, every=2)
+    _assert_matches(frames, bag, [0, 2, 4])
+    assert len(decoded) == 3 == source.stats.delivered
+    with pytest.raises(ConfigError, match=r"source\.every must be 1 or more"):
+        _source(bag, every=0)
 
 
 def test_pose_is_interpolated_between_odometry_messages(make_bag):

@@ -8,6 +8,8 @@ base_frame: base_link
 odom_frame: odom
 tolerance_s: 0.05
 max_frames: 0
+# Use every n-th image message (the others are not decoded).
+every: 1
 rectified: false
 ground_offset_m: 0.0
 ground_truth_topics: {}

@@ -13,6 +13,8 @@ base_frame: vehicle
 odom_frame: sensor_init
 tolerance_s: 0.05
 max_frames: 0
+# Use every n-th image message (the others are not decoded).
+every: 1
 # image_rect_color is rectified: its camera is camera_info's P, without distortion.
 rectified: true
 # The vehicle frame sits ~1.94 m above the ground (camera ~1.8 m up, 0.14 m below the vehicle

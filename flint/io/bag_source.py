@@ -77,6 +77,9 @@ class BagSource(FrameSource):
         still used (the latest before the image, else the earliest after): calibration is static."""
         max_frames: int = 0
         """Stop after this many frames (0 = all)."""
+        every: int = 1
+        """Use every n-th image message; the others are skipped before decoding (training
+        subsamples, e.g. ``flint hltm fit source.every=2``)."""
         rectified: bool = False
         """The image topic is rectified (``*_rect``): use camera_info's P without distortion."""
         ground_offset_m: float = 0.0
@@ -91,6 +94,8 @@ class BagSource(FrameSource):
         self.path = Path(self.config.path).expanduser()
         if self.config.tolerance_s < 0 or self.config.max_frames < 0:
             raise ConfigError("source.tolerance_s and source.max_frames must not be negative")
+        if self.config.every < 1:
+            raise ConfigError(f"source.every must be 1 or more, got {self.config.every}")
         self._tol_ns = round(self.config.tolerance_s * 1e9)
 
     def frames(self) -> Iterator[Frame]:
@@ -173,6 +178,8 @@ class BagSource(FrameSource):
     def _image_frames(self, bag: BagLog, image_type: str, ctx: _Context) -> Iterator[Frame]:
         last_stamp: int | None = None
         for seq, (msg, labels) in enumerate(self._images(bag)):
+            if seq % self.config.every:
+                continue
             try:
                 frame = self._frame(msg, image_type == COMPRESSED_TYPE, ctx, last_stamp, seq)
                 frame.ground_truth = self._ground_truth(labels, frame.image.shape[:2])

@@ -29,14 +29,13 @@ LABEL = "label"
 
 
 def patch_dataset(
-    source: FrameSource, backbone: Backbone, labels_cfg: DictConfig, every: int, progress: bool
+    source: FrameSource, backbone: Backbone, labels_cfg: DictConfig, progress: bool
 ) -> list[tuple[torch.Tensor, torch.Tensor]]:
-    """Per used frame: (features (n, D), labels (n,)) of its non-abstaining patches."""
+    """Per frame: (features (n, D), labels (n,)) of its non-abstaining patches (subsample with
+    the source's own option, e.g. ``source.every``, so skipped frames are never decoded)."""
     out = []
     frames = tqdm(source.frames(), desc="features", unit="frame", disable=not progress)
-    for i, frame in enumerate(frames):
-        if i % every:
-            continue
+    for frame in frames:
         if LABEL not in frame.ground_truth:
             raise ConfigError(
                 f"frames carry no '{LABEL}' ground truth: set source.ground_truth_topics.{LABEL}"
@@ -78,9 +77,7 @@ class HltmFit(Command):
         reg = self.registry
         backbone = reg.create("backbone", cfg.backbone.name, cfg.backbone)
         source = reg.create("source", cfg.source.name, cfg.source)
-        per_frame = patch_dataset(
-            source, backbone, cfg.labels, max(1, int(cfg.every)), cfg.progress
-        )
+        per_frame = patch_dataset(source, backbone, cfg.labels, cfg.progress)
         n_val = round(len(per_frame) * cfg.val_fraction)
         if len(per_frame) - n_val < 1:
             raise ConfigError(f"only {len(per_frame)} labelled frames: record a longer log")

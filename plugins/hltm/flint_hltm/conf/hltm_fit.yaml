@@ -14,8 +14,6 @@ labels:
   negative: 0
   # A patch takes a label only when this fraction of its pixels agree.
   min_agreement: 0.75
-# Use every n-th frame.
-every: 1
 # Fraction of the frames (the last ones, by time) held out for validation.
 val_fraction: 0.15
 train:
