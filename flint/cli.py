@@ -9,7 +9,8 @@ from collections.abc import Sequence
 from flint import __version__
 from flint.config import compose_config, config_groups
 from flint.core.errors import FlintError
-from flint.core.registry import Registry, describe_config, unknown_name_message
+from flint.core.kinds import KINDS
+from flint.core.registry import Registry, describe_config, describe_fields
 
 USAGE = "usage: flint <command> [key=value ...] [+group=option ...]   (flint <command> --help)"
 
@@ -34,12 +35,15 @@ def command_help(registry: Registry, name: str) -> str:
     """Help for one command: its description, config groups with their options, plugin options."""
     cls = registry.command(name)
     lines = [f"usage: flint {name} [key=value ...] [+group=option ...]", "", cls.help]
+    if cls.options is not None:
+        lines += ["", "options (set with key=value):"]
+        lines += [f"  {k}={v}" for k, v in describe_fields(cls.options)]
     if cls.config_name:
         lines += ["", "config groups (select with group=option, add with +group=option):"]
         for group, options in sorted(config_groups(registry).items()):
             lines.append(f"  {group:<12} {', '.join(sorted(o for o, _ in options))}")
         lines += ["", "plugin options (set with <group>.<option>=value):"]
-        for kind in ("source", "backbone", "head", "sink", "strategy"):
+        for kind in (k.name for k in KINDS if k.group):
             for pname in registry.names(kind):
                 opts = ", ".join(f"{k}={v}" for k, v in describe_config(registry.get(kind, pname)))
                 lines.append(f"  {kind} {pname}: {opts or '(none)'}")
@@ -69,7 +73,7 @@ def _main(args: list[str]) -> int:
     name, rest = match_command(args, registry.names("command"))
     if name is None:
         print(
-            f"flint: error: {unknown_name_message('command', args[0], registry.names('command'))}",
+            f"flint: error: {registry.unknown_name_message('command', args[0])}",
             file=sys.stderr,
         )
         print(USAGE, file=sys.stderr)

@@ -4,6 +4,13 @@ Hydra finds a primary config only in its main config module, so the module that 
 command's primary config becomes the main one and every other search path (the core's and the
 plugins', registered through ``register_configs``) is added with ``hydra.searchpath``. This uses
 ``pkg://`` paths only, so editable installs work (Hydra's ``hydra_plugins`` scanning does not).
+
+Defaults are stated once, in the dataclasses: before composing, every registered plugin's
+``Config`` is stored in Hydra's ConfigStore as ``schema/<group>/<name>`` (plus its selector
+``name``), every command's ``options`` as ``schema/command/<config_name>``, and the core's
+``GridSpec`` as ``costmap/default``. A YAML option extends its schema
+(``defaults: [/schema/sink/mcap@_here_]``) and states only what differs; a plugin without a YAML
+option gets one made from its schema (``sink=recording`` works for any registered sink).
 """
 
 from __future__ import annotations
@@ -12,16 +19,26 @@ import importlib.resources
 from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 from hydra import compose, initialize_config_dir, initialize_config_module
+from hydra.core.config_store import ConfigStore
 from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from flint.core.errors import ConfigError
-from flint.core.registry import Registry, install_hint
+from flint.core.ipm import GridSpec
+from flint.core.kinds import GROUP_KINDS, KINDS
+from flint.core.registry import SELECTOR_KEY, Registry
 
 CORE_SEARCH_PATH = "pkg://flint.conf"
+SCHEMA_GROUP = "schema"
+"""ConfigStore group of the schemas made from dataclasses (``schema/sink/mcap``)."""
+FROM_SCHEMA = "(from its dataclass)"
+"""The 'search path' of a group option made from a plugin's Config, for listings."""
+CORE_OPTIONS: dict[tuple[str, str], type] = {("costmap", "default"): GridSpec}
+"""Group options of the core that are a dataclass's defaults, with no YAML."""
 
 if not OmegaConf.has_resolver("now"):
     OmegaConf.register_new_resolver("now", lambda fmt: datetime.now().strftime(fmt))
@@ -32,7 +49,8 @@ def search_paths(registry: Registry) -> list[str]:
     return [CORE_SEARCH_PATH, *(p for p, _ in registry.config_search_paths)]
 
 
-def _root(path: str) -> Path:
+def config_root(path: str) -> Path:
+    """The folder a ``pkg://`` or ``file://`` config search path points at."""
     if path.startswith("pkg://"):
         module = path.removeprefix("pkg://").replace("/", ".")
         try:
@@ -44,11 +62,11 @@ def _root(path: str) -> Path:
     return Path(path.removeprefix("file://"))
 
 
-def config_groups(registry: Registry) -> dict[str, list[tuple[str, str]]]:
-    """Every config group and its options, with the search path providing each option."""
+def yaml_groups(registry: Registry) -> dict[str, list[tuple[str, str]]]:
+    """Every config group with YAML options, and the search path providing each option."""
     groups: dict[str, list[tuple[str, str]]] = {}
     for sp in search_paths(registry):
-        root = _root(sp)
+        root = config_root(sp)
         for yaml in sorted(root.rglob("*.yaml")):
             rel = yaml.relative_to(root)
             if len(rel.parts) > 1:
@@ -56,15 +74,79 @@ def config_groups(registry: Registry) -> dict[str, list[tuple[str, str]]]:
     return groups
 
 
+def config_groups(registry: Registry) -> dict[str, list[tuple[str, str]]]:
+    """Every config group and its options: YAML ones with their search path, the rest made
+    from a dataclass (marked :data:`FROM_SCHEMA`)."""
+    groups = yaml_groups(registry)
+    for group, option in _schema_options(registry, groups):
+        groups.setdefault(group, []).append((option, FROM_SCHEMA))
+    return groups
+
+
+def _schema_options(
+    registry: Registry, yaml: dict[str, list[tuple[str, str]]]
+) -> list[tuple[str, str]]:
+    have = {(g, o) for g, opts in yaml.items() for o, _ in opts}
+    wanted = [(k.group, n) for k in KINDS if k.group for n in registry.names(k.name)]
+    wanted += list(CORE_OPTIONS)
+    return [(g, o) for g, o in wanted if (g, o) not in have]
+
+
+def dataclass_defaults(cls: type) -> dict[str, Any]:
+    """A dataclass's fields and defaults as a plain dict (``'???'`` where one is required)."""
+    raw = OmegaConf.to_container(OmegaConf.structured(cls), resolve=False)
+    assert isinstance(raw, dict)
+    return {str(k): v for k, v in raw.items()}
+
+
+def store_schemas(registry: Registry) -> None:
+    """Put every dataclass-defined config of this registry into Hydra's ConfigStore.
+
+    The store is Hydra's process-wide singleton; the groups FLINT owns in it are emptied first,
+    so a run sees exactly its own registry's plugins.
+    """
+    cs = ConfigStore.instance()
+    owned = {SCHEMA_GROUP, *(k.group for k in KINDS if k.group), *(g for g, _ in CORE_OPTIONS)}
+    for group in owned:
+        cs.repo.pop(group, None)
+    for kind in KINDS:
+        for name in registry.names(kind.name) if kind.group else ():
+            node = _plugin_node(registry, kind.name, name)
+            cs.store(group=f"{SCHEMA_GROUP}/{kind.group}", name=name, node=node)
+    for name in registry.names("command"):
+        cls = registry.command(name)
+        if cls.options is not None and cls.config_name:
+            node = dataclass_defaults(cls.options)
+            cs.store(group=f"{SCHEMA_GROUP}/command", name=cls.config_name, node=node)
+    for group, option in _schema_options(registry, yaml_groups(registry)):
+        if group not in GROUP_KINDS:
+            cs.store(group=group, name=option, node=dataclass_defaults(CORE_OPTIONS[group, option]))
+            continue
+        kind = GROUP_KINDS[group]
+        package = f"{group}.{option}" if kind.several else group
+        cs.store(
+            group=group,
+            name=option,
+            node=_plugin_node(registry, kind.name, option),
+            package=package,
+        )
+
+
+def _plugin_node(registry: Registry, kind: str, name: str) -> dict[str, Any]:
+    """A plugin's config node: its selector and its Config's defaults."""
+    return {SELECTOR_KEY: name, **dataclass_defaults(registry.get(kind, name).Config)}
+
+
 def _main_path_for(config_name: str, paths: Sequence[str]) -> str:
     for sp in paths:
-        if (_root(sp) / f"{config_name}.yaml").is_file():
+        if (config_root(sp) / f"{config_name}.yaml").is_file():
             return sp
     raise ConfigError(f"no primary config '{config_name}.yaml' in the search paths {list(paths)}")
 
 
 def compose_config(registry: Registry, config_name: str, overrides: Sequence[str]) -> DictConfig:
     """Compose ``config_name`` with command-line ``overrides``; errors name the fix."""
+    store_schemas(registry)
     paths = search_paths(registry)
     main = _main_path_for(config_name, paths)
     others = [p for p in paths if p != main]
@@ -72,13 +154,13 @@ def compose_config(registry: Registry, config_name: str, overrides: Sequence[str
     init = (
         initialize_config_module(main.removeprefix("pkg://"), version_base=None)
         if main.startswith("pkg://")
-        else initialize_config_dir(str(_root(main)), version_base=None)
+        else initialize_config_dir(str(config_root(main)), version_base=None)
     )
     try:
         with init:
             cfg = compose(config_name, overrides=[*extra, *overrides])
     except (HydraException, OmegaConfBaseException) as exc:
-        raise ConfigError(_explain(exc, overrides)) from exc
+        raise ConfigError(_explain(exc, overrides, registry)) from exc
     if "hydra" in cfg:
         with _unlocked(cfg):
             del cfg["hydra"]
@@ -96,12 +178,12 @@ class _unlocked:
         OmegaConf.set_struct(self.cfg, True)
 
 
-def _explain(exc: Exception, overrides: Sequence[str]) -> str:
+def _explain(exc: Exception, overrides: Sequence[str], registry: Registry) -> str:
     msg = str(exc).strip()
     for ov in overrides:
         if "=" in ov:
             for option in ov.split("=", 1)[1].strip("[]").split(","):
-                hint = install_hint(option.strip())
+                hint = registry.install_hint(option.strip())
                 if hint and option.strip() in msg:
                     msg += f"\n{hint}"
     if "Could not override" in msg or "not in struct" in msg:

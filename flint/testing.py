@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from flint.core.heads import MLPHead, TraversabilityMLP
+from flint.core.heads import MLPHead, random_mlp_head
 from flint.core.hookspecs import Register, hookimpl
 from flint.core.interfaces import (
     Backbone,
@@ -23,7 +23,7 @@ from flint.core.interfaces import (
     LabelSample,
     LabelStrategy,
 )
-from flint.core.types import CameraModel, Estimate, Frame, PatchLabels
+from flint.core.types import Estimate, Frame, PatchLabels, forward_camera
 
 __all__ = [
     "FakeBackbone",
@@ -115,27 +115,6 @@ class RecordingSink(CostmapSink):
         self.closed += 1
 
 
-def forward_camera(
-    width: int = 128,
-    height: int = 96,
-    *,
-    hfov_deg: float = 90.0,
-    height_m: float = 1.0,
-    pitch_deg: float = 15.0,
-) -> tuple[CameraModel, np.ndarray]:
-    """A forward camera ``height_m`` above the ground, pitched down: (CameraModel, T_base_camera)."""
-    cam = CameraModel.from_fov(width, height, hfov_deg)
-    p = np.radians(pitch_deg)
-    # optical axes in base_link: z_cam = forward tilted down, x_cam = -y_base, y_cam = down-ish
-    z = np.array([np.cos(p), 0.0, -np.sin(p)])
-    x = np.array([0.0, -1.0, 0.0])
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, :3] = np.column_stack([x, y, z])
-    T[:3, 3] = [0.0, 0.0, height_m]
-    return cam, T
-
-
 def make_frame(
     stamp_ns: int = 0,
     *,
@@ -154,9 +133,7 @@ def make_frame(
 
 def random_head(backbone: Backbone, *, seed: int = 0, strategy: str = "test") -> MLPHead:
     """An untrained MLP head for ``backbone`` (random weights; for plumbing tests only)."""
-    torch.manual_seed(seed)
-    mlp = TraversabilityMLP(backbone.feature_dim)
-    return MLPHead(mlp, backbone_id=backbone.backbone_id, strategy=strategy, metadata={})
+    return random_mlp_head(backbone, seed=seed, strategy=strategy)
 
 
 def check_backbone(backbone: Backbone, image_size: tuple[int, int] = (96, 128)) -> None:

@@ -15,16 +15,17 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from flint.bench import BenchOptions, random_weights
-from flint.bench_frames import SyntheticConfig, SyntheticFrameSource, decode_jpeg, encode_jpeg
-from flint.bench_measure import count_flops, matmul_gflops
+from flint.bench.frames import SyntheticConfig, SyntheticFrameSource, decode_jpeg, encode_jpeg
+from flint.bench.harness import random_weights
+from flint.bench.measure import count_flops, matmul_gflops
+from flint.bench.options import BenchOptions
 from flint.cli import main
 from flint.core.errors import ConfigError, FrameError, SourceError
 from flint.core.interfaces import FrameSource, Head
 from flint.core.ipm import GridSpec
 from flint.core.pipeline import Pipeline
 from flint.core.types import Estimate, Frame
-from flint.runtime import RUNTIMES
+from flint.plugins.backbones.runtime import RUNTIMES
 from flint.testing import (
     FakeBackbone,
     ListFrameSource,
@@ -128,7 +129,7 @@ def test_dinov3_without_weights_says_how_to_time_it(capsys: pytest.CaptureFixtur
 
 
 def test_random_weights_are_only_for_dinov3(tmp_path: Path) -> None:
-    from flint.plugins.efficientnet import EfficientNetLite0
+    from flint.plugins.backbones.efficientnet import EfficientNetLite0
 
     with pytest.raises(ConfigError, match="weights=random is for the DINOv3 backbones"):
         random_weights(EfficientNetLite0, tmp_path)
@@ -318,8 +319,8 @@ def test_unknown_synthetic_encoding_is_a_config_error() -> None:
 
 
 def test_operator_breakdown_accounts_for_the_flops() -> None:
-    from flint.bench_measure import backbone_flops
-    from flint.bench_ops import KINDS, OTHER, breakdown_text, op_breakdown
+    from flint.bench.measure import backbone_flops
+    from flint.bench.ops import KINDS, OTHER, breakdown_text, op_breakdown
 
     backbone = FakeBackbone()
     ops = op_breakdown(backbone, repeats=1)

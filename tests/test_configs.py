@@ -1,4 +1,4 @@
-"""Every shipped config matches the options of the plugin it selects, and composes."""
+"""Defaults are stated once (in the dataclasses); every shipped YAML only extends them, and composes."""
 
 from __future__ import annotations
 
@@ -7,33 +7,93 @@ from pathlib import Path
 
 import pytest
 import yaml
+from omegaconf import OmegaConf
 
-from flint.config import compose_config
+from flint.config import (
+    FROM_SCHEMA,
+    compose_config,
+    config_groups,
+    config_root,
+    dataclass_defaults,
+    yaml_groups,
+)
 from flint.core.ipm import GridSpec
+from flint.core.kinds import GROUP_KINDS
 from flint.core.registry import Registry
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
-KINDS = {"source": "source", "backbone": "backbone", "sink": "sink"}
+SCHEMA = "/schema/"
 
 
-def _plugin_yamls() -> list[tuple[str, Path]]:
-    return [
-        (kind, p) for group, kind in KINDS.items() for p in sorted((CONF / group).glob("*.yaml"))
-    ]
+def _group_yamls() -> list[Path]:
+    """Every YAML option (core and installed plugins) of a plugin kind's group."""
+    reg = Registry.load()
+    paths = []
+    for group, options in yaml_groups(reg).items():
+        if group in GROUP_KINDS:
+            paths += [config_root(sp) / group / f"{name}.yaml" for name, sp in options]
+    return sorted(paths)
 
 
-@pytest.mark.parametrize(("kind", "path"), _plugin_yamls(), ids=lambda v: getattr(v, "name", v))
-def test_yaml_lists_exactly_the_plugin_options(kind: str, path: Path) -> None:
+def _extended_schema(node: dict) -> str | None:
+    for entry in node.get("defaults", []):
+        if isinstance(entry, str) and entry.startswith(SCHEMA):
+            return entry.removeprefix(SCHEMA).split("@")[0]
+    return None
+
+
+@pytest.mark.parametrize("path", _group_yamls(), ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_a_group_yaml_states_only_what_differs_from_its_plugins_defaults(path: Path) -> None:
     node = yaml.safe_load(path.read_text())
-    cls = Registry.load().get(kind, node["name"])
-    fields = {f.name for f in dataclasses.fields(cls.Config)}
-    assert set(node) - {"name"} == fields, f"{path.name} drifted from {cls.__name__}.Config"
+    reg = Registry.load()
+    kind = GROUP_KINDS[path.parent.name]
+    schema = _extended_schema(node)
+    if schema is None:  # a preset naming its plugin (head/stego.yaml: the mlp head + a checkpoint)
+        name = node["name"]
+    else:
+        group, name = schema.split("/")
+        assert group == path.parent.name, f"{path.name} extends another group's schema"
+        assert "name" not in node, f"{path.name} repeats the selector its schema sets"
+    defaults = dataclass_defaults(reg.get(kind.name, name).Config)
+    stated = {k: v for k, v in node.items() if k not in ("defaults", "name")}
+    assert set(stated) <= set(defaults), f"{path.name} has keys its plugin does not know"
+    repeated = [k for k, v in stated.items() if defaults[k] == v]
+    assert not repeated, f"{path.name} repeats defaults of {name}'s Config: {repeated}"
 
 
-def test_costmap_yaml_lists_the_grid_spec() -> None:
-    node = yaml.safe_load((CONF / "costmap" / "default.yaml").read_text())
-    assert set(node) == {f.name for f in dataclasses.fields(GridSpec)}
-    assert GridSpec(**node) == GridSpec()
+@pytest.mark.parametrize("command", ["run", "bench", "hltm fit", "sim record", "sim preview"])
+def test_primary_configs_extend_their_commands_options(command: str) -> None:
+    reg = Registry.load()
+    cls = reg.command(command)
+    assert cls.options is not None and cls.config_name
+    cfg = compose_config(reg, cls.config_name, ["out=x"])
+    for field in dataclasses.fields(cls.options):
+        assert field.name in cfg, f"{command}: option {field.name} missing from the composed config"
+
+
+def test_costmap_default_is_the_grid_spec() -> None:
+    reg = Registry.load()
+    assert ("default", FROM_SCHEMA) in config_groups(reg)["costmap"]
+    cfg = compose_config(reg, "run", [])
+    assert GridSpec(**OmegaConf.to_container(cfg.costmap)) == GridSpec()
+
+
+def test_a_plugin_without_yaml_gets_an_option_from_its_config() -> None:
+    from flint.testing import fake_plugin
+
+    reg = Registry.load(extra=[("fakes", fake_plugin)])
+    cfg = compose_config(reg, "run", ["sink=[recording,mcap]", "backbone=fake"])
+    assert cfg.backbone.name == "fake" and cfg.backbone.feature_dim == 8
+    assert cfg.sink.recording.name == "recording"
+    assert cfg.sink.mcap.path.endswith("/costmap_bag")
+
+
+def test_an_override_reaches_the_extended_schema() -> None:
+    cfg = compose_config(
+        Registry.load(), "run", ["source=tartandrive", "source.path=a.bag", "source.every=3"]
+    )
+    assert cfg.source.name == "bag" and cfg.source.every == 3
+    assert cfg.source.ground_offset_m == 1.94
 
 
 @pytest.mark.parametrize("sinks", ["[mcap]", "[png]", "[mcap,png]"])
@@ -42,5 +102,5 @@ def test_run_config_composes_with_sinks(sinks: str) -> None:
         Registry.load(), "run", [f"sink={sinks}", "+head=mlp", "head.mlp.checkpoint=x"]
     )
     assert set(cfg.sink) == set(sinks.strip("[]").split(","))
-    assert cfg.head.mlp.type == "mlp"
+    assert cfg.head.mlp.name == "mlp"
     assert cfg.backbone.name == "efficientnet_lite0"

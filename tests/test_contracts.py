@@ -13,7 +13,7 @@ from flint.core.pipeline import Pipeline
 from flint.io.bag_source import BagSource
 from flint.io.png_sink import PngSink
 from flint.io.rosbag2_sink import Rosbag2Sink
-from flint.plugins.efficientnet import EfficientNetLite0
+from flint.plugins.backbones.efficientnet import EfficientNetLite0
 from flint.testing import (
     FakeBackbone,
     ListFrameSource,

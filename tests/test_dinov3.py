@@ -15,7 +15,7 @@ import torch.nn.functional as F
 
 from flint.core.errors import CheckpointError, ConfigError, PluginError
 from flint.core.registry import build_config
-from flint.plugins.dinov3 import (  # imports transformers only when a model is built
+from flint.plugins.backbones.dinov3 import (  # imports transformers only when a model is built
     DinoV3Config,
     DinoV3ViTS16,
     dinov3_tiny_config,
@@ -403,10 +403,12 @@ def test_missing_transformers_says_what_to_install(monkeypatch):
 
 
 def test_module_imports_without_transformers(monkeypatch):
-    import flint.plugins
+    import flint.plugins.backbones
 
     monkeypatch.setitem(sys.modules, "transformers", None)
-    monkeypatch.delitem(sys.modules, "flint.plugins.dinov3")
-    monkeypatch.delattr(flint.plugins, "dinov3")  # restored afterwards, like the sys.modules entry
-    module = importlib.import_module("flint.plugins.dinov3")
+    monkeypatch.delitem(sys.modules, "flint.plugins.backbones.dinov3")
+    monkeypatch.delattr(
+        flint.plugins.backbones, "dinov3"
+    )  # restored afterwards, like the sys.modules entry
+    module = importlib.import_module("flint.plugins.backbones.dinov3")
     assert module.DinoV3ViTS16.name == "dinov3_vits16"

@@ -15,7 +15,7 @@ import torch.nn.functional as F
 from flint.core.errors import ConfigError, PluginError
 from flint.core.registry import build_config
 from flint.core.types import FeatureGrid
-from flint.plugins.efficientnet import (
+from flint.plugins.backbones.efficientnet import (
     EfficientNetLite0,
     EfficientNetLite0Net,
     SameConv2d,
@@ -110,7 +110,7 @@ def test_forward_gives_a_stride_16_grid(backbone: EfficientNetLite0, h: int, w: 
 
 
 def test_forward_rejects_sizes_that_are_not_multiples_of_16(backbone: EfficientNetLite0) -> None:
-    with pytest.raises(ValueError, match="multiples of 16"):
+    with pytest.raises(ConfigError, match="multiples of 16"):
         backbone.forward(torch.randn(1, 3, 500, 512))
 
 

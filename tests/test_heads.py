@@ -8,7 +8,7 @@ import pickle
 import pytest
 import torch
 
-from flint.core.errors import CheckpointError
+from flint.core.errors import CheckpointError, ConfigError
 from flint.core.heads import HeadBank, MLPHead, TraversabilityMLP
 from flint.io.checkpoint import HeadMetadata, load_head, read_metadata, save_head
 from flint.testing import check_head
@@ -136,7 +136,7 @@ def test_bf16_bank_stays_close_to_fp32() -> None:
 
 
 def test_unknown_head_precision() -> None:
-    with pytest.raises(ValueError, match="one of fp32, bf16, auto"):
+    with pytest.raises(ConfigError, match="one of fp32, bf16, auto"):
         HeadBank(_heads(1), precision="fp16")
 
 

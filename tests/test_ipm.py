@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from flint.core.errors import ConfigError
 from flint.core.ipm import GridSpec, GroundProjector, probability_to_cost
 from flint.core.types import CameraModel
 from flint.testing import forward_camera
@@ -128,5 +129,5 @@ def test_linear_interpolation_stays_between_patch_values() -> None:
     "bad", [{"resolution": 0}, {"x_max": -1}, {"frame": "map"}, {"interpolation": "cubic"}]
 )
 def test_invalid_grid_spec(bad: dict[str, object]) -> None:
-    with pytest.raises(ValueError):
+    with pytest.raises(ConfigError):
         GridSpec(**bad)  # type: ignore[arg-type]

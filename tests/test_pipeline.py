@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from flint.core.errors import CheckpointError, FrameError
+from flint.core.errors import CheckpointError, ConfigError, FrameError
 from flint.core.heads import MLPHead, TraversabilityMLP
 from flint.core.interfaces import LabelSample, LabelStrategy
 from flint.core.ipm import GridSpec, GroundProjector
@@ -121,7 +121,7 @@ def test_a_strategy_that_needs_the_future_trajectory_cannot_stream() -> None:
     class Corridor(HalfStrategy):
         needs_trajectory = True
 
-    with pytest.raises(ValueError, match=r"'corridor' needs the future trajectory.*not built yet"):
+    with pytest.raises(ConfigError, match=r"'corridor' needs the future trajectory.*not built yet"):
         Pipeline(FakeBackbone(), {}, SPEC, [], {"corridor": Corridor()})
 
 
@@ -138,12 +138,12 @@ def test_trajectory_strategies_are_refused_in_a_stream() -> None:
     class NeedsPath(HalfStrategy):
         needs_trajectory = True
 
-    with pytest.raises(ValueError, match="flint label"):
+    with pytest.raises(ConfigError, match="flint label"):
         Pipeline(FakeBackbone(), {}, SPEC, [], {"p": NeedsPath()})
 
 
 def test_no_heads_is_an_error() -> None:
-    with pytest.raises(ValueError, match=r"\+head=<name>"):
+    with pytest.raises(ConfigError, match=r"\+head=<name>"):
         Pipeline(FakeBackbone(), {}, SPEC)
 
 

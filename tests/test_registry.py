@@ -35,7 +35,13 @@ def test_builtins_load_through_the_flint_entry_point_group() -> None:
     eps = {
         ep.name: ep for ep in md.entry_points(group="flint") if ep.dist and ep.dist.name == "flint"
     }
-    assert {"builtin_backbones", "builtin_heads", "builtin_io", "builtin_commands"} <= set(eps)
+    assert {
+        "builtin_backbones",
+        "builtin_heads",
+        "builtin_io",
+        "builtin_run",
+        "builtin_bench",
+    } <= set(eps)
     reg = Registry.load()
     info = reg.info("backbone", "efficientnet_lite0")
     assert (info.distribution, info.plugin) == ("flint", "builtin_backbones")

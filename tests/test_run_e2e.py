@@ -18,7 +18,7 @@ import torch
 from flint.core.heads import TraversabilityMLP
 from flint.core.ipm import GridSpec, GroundProjector
 from flint.io.checkpoint import HeadMetadata, save_head
-from flint.plugins.efficientnet import EfficientNetLite0
+from flint.plugins.backbones.efficientnet import EfficientNetLite0
 
 INPUT_SIZE = [96, 128]
 

@@ -15,8 +15,8 @@ from flint.core.hookspecs import Register, hookimpl
 from flint.core.ipm import GridSpec
 from flint.core.pipeline import Pipeline
 from flint.core.registry import Registry, build_config
-from flint.plugins.dinov3 import DinoV3ViTS16, dinov3_tiny_config
-from flint.runtime import (
+from flint.plugins.backbones.dinov3 import DinoV3ViTS16, dinov3_tiny_config
+from flint.plugins.backbones.runtime import (
     MIN_COSINE,
     RUNTIMES,
     AcceleratedBackbone,
@@ -155,7 +155,7 @@ def test_a_runtime_that_cannot_compile_names_itself(tiny: TinyDinoV3) -> None:
 def test_efficientnet_exports_through_onnx_with_folded_same_padding() -> None:
     """EfficientNet pads its stride-2 kernels from the input shape; the export folds that."""
     pytest.importorskip("onnxruntime")
-    from flint.plugins.efficientnet import EfficientNetLite0
+    from flint.plugins.backbones.efficientnet import EfficientNetLite0
 
     backbone = EfficientNetLite0(EfficientNetLite0.Config(input_size=[64, 96]))
     fast = accelerate(backbone, "onnxruntime")
@@ -180,8 +180,8 @@ def test_synthetic_calibration_images_are_uint8_rgb() -> None:
 
 def test_breakdown_splits_a_vit_into_matmuls_attention_and_the_rest(tiny: TinyDinoV3) -> None:
     pytest.importorskip("openvino", reason="the OpenVINO breakdown needs openvino")
-    from flint.bench_measure import backbone_flops
-    from flint.bench_ops import ATTENTION, FUSED, MATMUL, OTHER, breakdowns
+    from flint.bench.measure import backbone_flops
+    from flint.bench.ops import ATTENTION, FUSED, MATMUL, OTHER, breakdowns
 
     ops = breakdowns(tiny, ["eager", "openvino", "onnxruntime"], repeats=1)
     assert set(ops) == {"eager", "openvino"}  # onnxruntime has no per-node profile here
@@ -195,7 +195,7 @@ def test_breakdown_splits_a_vit_into_matmuls_attention_and_the_rest(tiny: TinyDi
 
 
 def test_a_breakdown_that_fails_is_recorded_not_raised(tiny: TinyDinoV3, monkeypatch) -> None:
-    from flint import bench_ops
+    from flint.bench import ops as bench_ops
 
     def broken(*args: object, **kwargs: object) -> None:
         raise RuntimeError("no CPU plugin")

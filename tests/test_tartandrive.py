@@ -8,7 +8,6 @@ through BagSource with the ``conf/source/tartandrive.yaml`` preset.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -18,8 +17,10 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
+from flint.assemble import build_plugin
+from flint.config import compose_config
 from flint.core.errors import ConfigError, SourceError
-from flint.core.registry import build_config
+from flint.core.registry import Registry, build_config
 from flint.core.types import CameraModel
 from flint.io import ros_convert as rc
 from flint.io.bag_source import BagSource
@@ -334,11 +335,13 @@ def write_bag(path: Path, compressed: bool) -> str:
 
 
 def preset_source(bag: Path, **overrides: Any) -> BagSource:
-    """BagSource built from the preset composed with OmegaConf, as Hydra hands it over."""
-    node = OmegaConf.merge(OmegaConf.load(PRESET), {"path": str(bag), **overrides})
-    fields = {f.name for f in dataclasses.fields(BagSource.Config)}
-    assert node.name == "bag" and set(node) - {"name"} == fields
-    return BagSource(BagSource.Config(**{k: node[k] for k in fields}))
+    """BagSource built from the preset as ``flint run source=tartandrive`` composes it."""
+    extra = [f"source.{k}={v}" for k, v in overrides.items()]
+    reg = Registry.load()
+    cfg = compose_config(reg, "run", ["source=tartandrive", f"source.path={bag}", *extra])
+    assert cfg.source.name == "bag"
+    source: BagSource = build_plugin(reg, "source", cfg.source)
+    return source
 
 
 @pytest.mark.parametrize("compressed", [False, True], ids=["image-bgr8", "compressed-png"])
@@ -376,9 +379,6 @@ def test_preset_uses_the_rectified_projection(tmp_path: Path) -> None:
 
 
 def test_preset_is_a_source_option_of_flint_run() -> None:
-    from flint.config import compose_config
-    from flint.core.registry import Registry
-
     cfg = compose_config(Registry.load(), "run", ["source=tartandrive", "source.path=run_0.bag"])
     assert cfg.source.name == "bag" and cfg.source.odom_topic == "/integrated_to_init"
     assert cfg.source.image_topic == "/multisense/left/image_rect_color"

@@ -13,7 +13,8 @@ from collections.abc import Mapping
 import torch
 from torch import nn
 
-from flint.core.interfaces import Head
+from flint.core.errors import ConfigError
+from flint.core.interfaces import Backbone, Head
 
 HIDDEN_DIM = 512
 
@@ -126,7 +127,7 @@ def _fusable(mlps: dict[str, MLPHead]) -> dict[str, MLPHead]:
 def resolve_precision(precision: str) -> str:
     """``fp32`` or ``bf16``: ``precision`` checked, ``auto`` decided for this CPU."""
     if precision not in PRECISIONS:
-        raise ValueError(
+        raise ConfigError(
             f"head precision must be one of {', '.join(PRECISIONS)}, got {precision!r}"
         )
     if precision == "auto":
@@ -148,3 +149,10 @@ def bf16_is_fast() -> bool:
     cpu = torch.cpu
     checks = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
     return any(bool(getattr(cpu, name, lambda: False)()) for name in checks)
+
+
+def random_mlp_head(backbone: Backbone, *, seed: int = 0, strategy: str = "test") -> MLPHead:
+    """An untrained MLP head for ``backbone`` (random weights: for timing and plumbing only)."""
+    torch.manual_seed(seed)
+    mlp = TraversabilityMLP(backbone.feature_dim)
+    return MLPHead(mlp, backbone_id=backbone.backbone_id, strategy=strategy, metadata={})

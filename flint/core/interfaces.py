@@ -13,7 +13,7 @@ from collections import Counter
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, ClassVar, Self
+from typing import Any, ClassVar, Self
 
 import numpy as np
 import torch
@@ -21,9 +21,6 @@ import torch.nn.functional as F
 
 from flint.core.errors import FrameError
 from flint.core.types import Estimate, FeatureGrid, Frame, PatchLabels
-
-if TYPE_CHECKING:
-    from flint.core.registry import Registry
 
 
 @dataclass
@@ -241,39 +238,3 @@ class FrameSource(Plugin):
 
     def close(self) -> None:
         """Release files or subscriptions."""
-
-
-class Command(Plugin):
-    """A ``flint <name>`` command. ``config_name`` is its primary Hydra config, if any."""
-
-    help: ClassVar[str] = ""
-    config_name: ClassVar[str | None] = None
-
-    def __init__(self, config: Any = None, *, registry: Registry | None = None) -> None:
-        super().__init__(config)
-        self._registry = registry
-
-    @property
-    def registry(self) -> Registry:
-        """The run's plugin registry (loaded on first use when the CLI did not pass one)."""
-        if self._registry is None:
-            from flint.core.registry import Registry
-
-            self._registry = Registry.load()
-        return self._registry
-
-    @abstractmethod
-    def run(self, cfg: Any) -> int:
-        """Run with the composed config (``None`` when ``config_name`` is None); return exit code."""
-
-
-#: Registry kinds and the ABC every object of that kind must subclass.
-PLUGIN_KINDS: dict[str, type[Plugin]] = {
-    "backbone": Backbone,
-    "head": Head,
-    "strategy": LabelStrategy,
-    "segmenter": Segmenter,
-    "sink": CostmapSink,
-    "source": FrameSource,
-    "command": Command,
-}

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from flint.core.errors import ConfigError
 from flint.core.types import CameraModel, Costmap
 
 UNKNOWN = -1
@@ -44,11 +45,11 @@ class GridSpec:
 
     def __post_init__(self) -> None:
         if self.resolution <= 0 or self.x_max <= self.x_min or self.y_max <= self.y_min:
-            raise ValueError(f"invalid costmap extent: {self}")
+            raise ConfigError(f"invalid costmap extent: {self}")
         if self.frame not in ("odom", "base_link"):
-            raise ValueError(f"costmap.frame must be 'odom' or 'base_link', got {self.frame!r}")
+            raise ConfigError(f"costmap.frame must be 'odom' or 'base_link', got {self.frame!r}")
         if self.interpolation not in _INTERP:
-            raise ValueError(
+            raise ConfigError(
                 f"costmap.interpolation must be one of {sorted(_INTERP)}, got {self.interpolation!r}"
             )
 

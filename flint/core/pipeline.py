@@ -12,7 +12,7 @@ from typing import Any
 
 import torch
 
-from flint.core.errors import CheckpointError, FrameError
+from flint.core.errors import CheckpointError, ConfigError, FrameError
 from flint.core.heads import HeadBank
 from flint.core.interfaces import (
     Backbone,
@@ -100,11 +100,11 @@ class Pipeline:
         head_precision: str = "fp32",
     ) -> None:
         if not heads and not strategies:
-            raise ValueError("the pipeline needs at least one head (flint run +head=<name>)")
+            raise ConfigError("the pipeline needs at least one head (flint run +head=<name>)")
         check_heads(backbone, heads)
         for name, strategy in (strategies or {}).items():
             if strategy.needs_trajectory:
-                raise ValueError(
+                raise ConfigError(
                     f"label strategy '{name}' needs the future trajectory, which a streaming run "
                     "does not have; its labels need an offline pass over a log (`flint label`, "
                     "not built yet)"

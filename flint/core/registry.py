@@ -21,41 +21,32 @@ import pluggy
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from flint.core import hookspecs
+from flint.core.command import Command
 from flint.core.errors import ConfigError, PluginError, UnknownPluginError
-from flint.core.interfaces import PLUGIN_KINDS, Command, Plugin
+from flint.core.hookspecs import FlintHookspecs
+from flint.core.interfaces import Plugin
+from flint.core.kinds import KINDS, PLUGIN_KINDS
 
 ENTRY_POINT_GROUP = "flint"
 CORE_DISTRIBUTION = "flint"
 
-#: The hook that registers each kind.
-KIND_HOOKS: dict[str, str] = {
-    "backbone": "register_backbones",
-    "head": "register_heads",
-    "strategy": "register_label_strategies",
-    "segmenter": "register_segmenters",
-    "sink": "register_sinks",
-    "source": "register_sources",
-    "command": "register_commands",
-}
 
-#: First-party distributions that live in this repository, and what they provide.
-FIRST_PARTY: dict[str, tuple[str, str]] = {
-    "traj": ("flint-traj", "plugins/traj"),
-    "sam3": ("flint-sam3", "plugins/sam3"),
-    "stego": ("flint-stego", "plugins/stego"),
-    "hltm": ("flint-hltm", "plugins/hltm"),
-    "sim": ("flint-sim", "plugins/sim"),
-}
+@dataclass(frozen=True)
+class InstallHint:
+    """How to get a plugin that is not installed (registered by ``register_install_hints``)."""
 
+    prefix: str
+    """Names that start with this (``"sim"`` matches ``"sim record"`` and ``"sim_world"``)."""
+    distribution: str
+    """The distribution that provides them."""
+    install: str
+    """The command that installs it."""
 
-def install_hint(name: str) -> str | None:
-    """How to install the first-party plugin that provides ``name`` (``"sim record"`` → sim)."""
-    key = name.split()[0].split("_")[0]
-    if key not in FIRST_PARTY:
-        return None
-    dist, folder = FIRST_PARTY[key]
-    return f"'{name}' comes with the first-party plugin {dist}: pip install -e {folder} (from a FLINT checkout)"
+    def matches(self, name: str) -> bool:
+        return name.split()[0].split("_")[0] == self.prefix if name.strip() else False
+
+    def message(self, name: str) -> str:
+        return f"'{name}' comes with the plugin {self.distribution}: {self.install}"
 
 
 @dataclass(frozen=True)
@@ -100,6 +91,7 @@ class Registry:
         self._origins = dict(origins)
         self._objects: dict[str, dict[str, PluginInfo]] = {kind: {} for kind in PLUGIN_KINDS}
         self.config_search_paths: list[tuple[str, str]] = []
+        self.install_hints: list[InstallHint] = []
         self._collect()
 
     @classmethod
@@ -111,7 +103,7 @@ class Registry:
         here, at call time.
         """
         pm = pluggy.PluginManager(ENTRY_POINT_GROUP)
-        pm.add_hookspecs(hookspecs)
+        pm.add_hookspecs(FlintHookspecs)
         origins: dict[str, _Origin] = {}
         for ep in _selected_entry_points():
             origin = _origin_of(ep)
@@ -134,13 +126,15 @@ class Registry:
         return cls(pm, origins)
 
     def _collect(self) -> None:
-        for kind, hook_name in KIND_HOOKS.items():
-            for impl in getattr(self.pm.hook, hook_name).get_hookimpls():
+        for kind in KINDS:
+            for impl in getattr(self.pm.hook, kind.hook).get_hookimpls():
                 origin = self._origin_for(impl.plugin)
-                _call_hook(impl, origin, functools.partial(self._add, kind, origin=origin))
+                _call_hook(impl, origin, functools.partial(self._add, kind.name, origin=origin))
         for impl in self.pm.hook.register_configs.get_hookimpls():
             origin = self._origin_for(impl.plugin)
             _call_hook(impl, origin, functools.partial(self._add_config, origin=origin))
+        for impl in self.pm.hook.register_install_hints.get_hookimpls():
+            _call_hook(impl, self._origin_for(impl.plugin), self._add_hint)
 
     def _origin_for(self, plugin: object) -> _Origin:
         name = self.pm.get_name(plugin) or repr(plugin)
@@ -166,6 +160,20 @@ class Registry:
             )
         self.config_search_paths.append((path, origin.plugin))
 
+    def _add_hint(self, prefix: str, distribution: str, install: str) -> None:
+        self.install_hints.append(InstallHint(prefix, distribution, install))
+
+    def install_hint(self, name: str) -> str | None:
+        """How to install the plugin that provides ``name``, if a plugin registered a hint."""
+        for hint in self.install_hints:
+            if hint.matches(name):
+                return hint.message(name)
+        return None
+
+    def unknown_name_message(self, kind: str, name: str) -> str:
+        """Error text for an unknown ``kind`` called ``name``: what exists, how to install."""
+        return unknown_name_message(kind, name, self.names(kind), self.install_hint(name))
+
     def names(self, kind: str) -> list[str]:
         return sorted(self._objects[kind])
 
@@ -176,7 +184,7 @@ class Registry:
         try:
             return self._objects[kind][name]
         except KeyError:
-            raise UnknownPluginError(unknown_name_message(kind, name, self.names(kind))) from None
+            raise UnknownPluginError(self.unknown_name_message(kind, name)) from None
 
     def get(self, kind: str, name: str) -> type[Plugin]:
         return self.info(kind, name).obj
@@ -208,7 +216,7 @@ class Registry:
         return {o.distribution: o.version for o in self._origins.values()}
 
 
-def _call_hook(impl: Any, origin: _Origin, register: Callable[[Any], None]) -> None:
+def _call_hook(impl: Any, origin: _Origin, register: Callable[..., None]) -> None:
     """Run one plugin's register hook; a missing dependency names the plugin and the package."""
     try:
         impl.function(register=register)
@@ -239,7 +247,7 @@ def _selected_entry_points() -> list[md.EntryPoint]:
 
 
 def _validate(kind: str, obj: Any, origin: _Origin) -> None:
-    base = PLUGIN_KINDS[kind]
+    base = PLUGIN_KINDS[kind].base
     where = f"plugin {origin.plugin} ({origin.distribution})"
     if not (inspect.isclass(obj) and issubclass(obj, base)):
         raise PluginError(
@@ -255,20 +263,21 @@ def _validate(kind: str, obj: Any, origin: _Origin) -> None:
         raise PluginError(f"{where}: {kind} '{name}' Config must be a dataclass")
 
 
-def unknown_name_message(kind: str, name: str, available: list[str]) -> str:
+def unknown_name_message(
+    kind: str, name: str, available: list[str], hint: str | None = None
+) -> str:
     """Error text for an unknown plugin name: what exists, the closest match, how to install."""
     msg = f"unknown {kind} '{name}'. Available: {', '.join(available) or 'none'}."
     close = difflib.get_close_matches(name, available, n=1)
     if close:
         msg += f" Did you mean '{close[0]}'?"
-    hint = install_hint(name)
     if hint:
         msg += " " + hint + "."
     return msg
 
 
-#: Keys of a config node that select the plugin rather than configure it.
-SELECTOR_KEYS = ("name", "type")
+SELECTOR_KEY = "name"
+"""The key of a config node that selects the plugin rather than configuring it (every group)."""
 
 
 def build_config(cls: type[Plugin], options: Mapping[str, Any] | DictConfig, what: str) -> Any:
@@ -278,7 +287,7 @@ def build_config(cls: type[Plugin], options: Mapping[str, Any] | DictConfig, wha
         opts = {str(k): v for k, v in raw.items()} if isinstance(raw, dict) else {}
     else:
         opts = dict(options)
-    opts = {k: v for k, v in opts.items() if k not in SELECTOR_KEYS}
+    opts = {k: v for k, v in opts.items() if k != SELECTOR_KEY}
     fields = [f.name for f in dataclasses.fields(cls.Config)]
     unknown = [k for k in opts if k not in fields]
     if unknown:
@@ -291,14 +300,19 @@ def build_config(cls: type[Plugin], options: Mapping[str, Any] | DictConfig, wha
     try:
         merged = OmegaConf.merge(OmegaConf.structured(cls.Config), opts)
         return OmegaConf.to_object(merged)
-    except OmegaConfBaseException as exc:
+    except (OmegaConfBaseException, ValueError) as exc:  # ValueError: a Config's own checks
         raise ConfigError(f"{what}: {exc}") from exc
 
 
 def describe_config(cls: type[Plugin]) -> list[tuple[str, str]]:
     """(option, default) pairs of a plugin's Config, for ``--help``."""
+    return describe_fields(cls.Config)
+
+
+def describe_fields(options: type) -> list[tuple[str, str]]:
+    """(field, default) pairs of an options dataclass, for ``--help``."""
     out = []
-    for f in dataclasses.fields(cls.Config):
+    for f in dataclasses.fields(options):
         if f.default is not dataclasses.MISSING:
             default = repr(f.default)
         elif f.default_factory is not dataclasses.MISSING:

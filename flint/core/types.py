@@ -193,3 +193,24 @@ class Estimate:
     scaled_images: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
     """The camera image scaled to a width, made once for every overlay painted at that width (see
     :func:`flint.core.overlay.camera_image`)."""
+
+
+def forward_camera(
+    width: int = 128,
+    height: int = 96,
+    *,
+    hfov_deg: float = 90.0,
+    height_m: float = 1.0,
+    pitch_deg: float = 15.0,
+) -> tuple[CameraModel, np.ndarray]:
+    """A forward camera ``height_m`` above the ground, pitched down: (CameraModel, T_base_camera)."""
+    cam = CameraModel.from_fov(width, height, hfov_deg)
+    p = np.radians(pitch_deg)
+    # optical axes in base_link: z_cam = forward tilted down, x_cam = -y_base, y_cam = down-ish
+    z = np.array([np.cos(p), 0.0, -np.sin(p)])
+    x = np.array([0.0, -1.0, 0.0])
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, y, z])
+    T[:3, 3] = [0.0, 0.0, height_m]
+    return cam, T

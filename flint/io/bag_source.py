@@ -53,41 +53,44 @@ def _topic_list(topics: dict[str, str], types: Collection[str]) -> str:
     return ", ".join(found) or "none"
 
 
+@dataclass
+class BagSourceConfig:
+    path: str
+    """A ROS 1 .bag, a rosbag2 directory (MCAP or sqlite3 storage) or a bare .mcap file."""
+    image_topic: str = "/camera/image_raw"
+    """sensor_msgs/Image or CompressedImage topic (the type is read from the bag)."""
+    camera_info_topic: str = "/camera/camera_info"
+    """sensor_msgs/CameraInfo topic of that camera."""
+    odom_topic: str = "/odom"
+    """nav_msgs/Odometry topic of the robot pose; "" takes the pose from tf odom_frame→base_frame."""
+    base_frame: str = "base_link"
+    """Robot body frame: the camera mount is looked up from here to the image's frame_id."""
+    odom_frame: str = "odom"
+    """Fixed odometry frame, used when odom_topic is ""."""
+    tolerance_s: float = 0.05
+    """Largest stamp difference between an image and its poses; camera info further away is
+    still used (the latest before the image, else the earliest after): calibration is static."""
+    max_frames: int = 0
+    """Stop after this many frames (0 = all)."""
+    every: int = 1
+    """Use every n-th image message; the others are skipped before decoding (training
+    subsamples, e.g. ``flint hltm fit source.every=2``)."""
+    rectified: bool = False
+    """The image topic is rectified (``*_rect``): use camera_info's P without distortion."""
+    ground_offset_m: float = 0.0
+    """Height of base_frame above the ground. FLINT's ground plane is z = 0 of base_frame, so a
+    base frame above the ground (e.g. a vehicle origin at the roof) is lowered by this much."""
+    ground_truth_topics: dict[str, str] = field(default_factory=dict)
+    """Single-channel label images to attach as ``Frame.ground_truth[<name>]``, by name →
+    topic (e.g. {traversable: /gt/traversable}); matched to the image by header stamp."""
+
+
 class BagSource(FrameSource):
     """Frames from a recorded bag: images with camera info, camera mount (tf) and robot pose."""
 
     name = "bag"
 
-    @dataclass
-    class Config:
-        path: str
-        """A ROS 1 .bag, a rosbag2 directory (MCAP or sqlite3 storage) or a bare .mcap file."""
-        image_topic: str = "/camera/image_raw"
-        """sensor_msgs/Image or CompressedImage topic (the type is read from the bag)."""
-        camera_info_topic: str = "/camera/camera_info"
-        """sensor_msgs/CameraInfo topic of that camera."""
-        odom_topic: str = "/odom"
-        """nav_msgs/Odometry topic of the robot pose; "" takes the pose from tf odom_frame→base_frame."""
-        base_frame: str = "base_link"
-        """Robot body frame: the camera mount is looked up from here to the image's frame_id."""
-        odom_frame: str = "odom"
-        """Fixed odometry frame, used when odom_topic is ""."""
-        tolerance_s: float = 0.05
-        """Largest stamp difference between an image and its poses; camera info further away is
-        still used (the latest before the image, else the earliest after): calibration is static."""
-        max_frames: int = 0
-        """Stop after this many frames (0 = all)."""
-        every: int = 1
-        """Use every n-th image message; the others are skipped before decoding (training
-        subsamples, e.g. ``flint hltm fit source.every=2``)."""
-        rectified: bool = False
-        """The image topic is rectified (``*_rect``): use camera_info's P without distortion."""
-        ground_offset_m: float = 0.0
-        """Height of base_frame above the ground. FLINT's ground plane is z = 0 of base_frame, so a
-        base frame above the ground (e.g. a vehicle origin at the roof) is lowered by this much."""
-        ground_truth_topics: dict[str, str] = field(default_factory=dict)
-        """Single-channel label images to attach as ``Frame.ground_truth[<name>]``, by name →
-        topic (e.g. {traversable: /gt/traversable}); matched to the image by header stamp."""
+    Config = BagSourceConfig
 
     def __init__(self, config: Any = None) -> None:
         super().__init__(config)

@@ -87,15 +87,18 @@ class DdsConnection:
         )
 
 
+@dataclass
+class DdsSinkConfig(LiveSinkConfig):
+    domain_id: int = 0
+    """DDS domain, the ROS_DOMAIN_ID of the ROS 2 nodes that should see the topics."""
+
+
 class DdsSink(LiveCostmapSink):
     """Publishes costmaps (latched for Nav2) and the overlay over plain DDS."""
 
     name = "dds"
 
-    @dataclass
-    class Config(LiveSinkConfig):
-        domain_id: int = 0
-        """DDS domain, the ROS_DOMAIN_ID of the ROS 2 nodes that should see the topics."""
+    Config = DdsSinkConfig
 
     def __init__(self, config: Any = None, **kwargs: Any) -> None:
         super().__init__(config, **kwargs)
@@ -121,15 +124,18 @@ class DdsSink(LiveCostmapSink):
         self._dds = None
 
 
+@dataclass
+class DdsSourceConfig(LiveSourceConfig):
+    domain_id: int = 0
+    """DDS domain, the ROS_DOMAIN_ID of the camera's ROS 2 nodes."""
+
+
 class DdsSource(LiveRosSource):
     """Camera images, camera info and tf over plain DDS; a reader thread offers the frames."""
 
     name = "dds"
 
-    @dataclass
-    class Config(LiveSourceConfig):
-        domain_id: int = 0
-        """DDS domain, the ROS_DOMAIN_ID of the camera's ROS 2 nodes."""
+    Config = DdsSourceConfig
 
     def __init__(self, config: Any = None) -> None:
         super().__init__(config)

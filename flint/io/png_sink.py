@@ -26,19 +26,22 @@ def side_by_side(left: np.ndarray, right: np.ndarray, gap: int = 8) -> np.ndarra
     return canvas
 
 
+@dataclass
+class PngSinkConfig:
+    path: str
+    """Folder for the PNG files (created)."""
+    every: int = 10
+    """Write one picture every this many frames (1 = every frame)."""
+
+
 class PngSink(CostmapSink):
     """Writes ``<path>/<head>_<stamp>.png``: the traversability overlay and the costmap."""
 
     name = "png"
 
-    @dataclass
-    class Config:
-        path: str
-        """Folder for the PNG files (created)."""
-        every: int = 10
-        """Write one picture every this many frames (1 = every frame)."""
+    Config = PngSinkConfig
 
-    def __init__(self, config: Config | None = None) -> None:
+    def __init__(self, config: PngSinkConfig | None = None) -> None:
         super().__init__(config)
         self._count = 0
         self.written: list[Path] = []

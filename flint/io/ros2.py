@@ -89,15 +89,18 @@ class RosNode:
         self.rclpy.try_shutdown(context=self.context)
 
 
+@dataclass
+class Ros2SinkConfig(LiveSinkConfig):
+    node_name: str = "flint"
+    """Name of the rclpy node that owns the publishers."""
+
+
 class Ros2Sink(LiveCostmapSink):
     """Publishes costmaps (latched for Nav2) and the overlay through rclpy."""
 
     name = "ros2"
 
-    @dataclass
-    class Config(LiveSinkConfig):
-        node_name: str = "flint"
-        """Name of the rclpy node that owns the publishers."""
+    Config = Ros2SinkConfig
 
     def __init__(self, config: Any = None, **kwargs: Any) -> None:
         super().__init__(config, **kwargs)
@@ -120,15 +123,18 @@ class Ros2Sink(LiveCostmapSink):
             self._ros = None
 
 
+@dataclass
+class Ros2SourceConfig(LiveSourceConfig):
+    node_name: str = "flint_camera"
+    """Name of the rclpy node that owns the subscriptions."""
+
+
 class Ros2Source(LiveRosSource):
     """Camera images, camera info and tf through rclpy; an executor thread offers the frames."""
 
     name = "ros2"
 
-    @dataclass
-    class Config(LiveSourceConfig):
-        node_name: str = "flint_camera"
-        """Name of the rclpy node that owns the subscriptions."""
+    Config = Ros2SourceConfig
 
     def __init__(self, config: Any = None) -> None:
         super().__init__(config)

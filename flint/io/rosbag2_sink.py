@@ -23,32 +23,35 @@ from flint.io.live_sink import head_topics
 from flint.io.rosbag2_writer import BagWriter, BagWriterError
 
 
+@dataclass
+class Rosbag2SinkConfig:
+    path: str
+    """Output rosbag2 directory (metadata.yaml + .mcap); it must not exist unless overwrite."""
+    costmap_topic: str = "/flint/costmap"
+    """OccupancyGrid topic of the first head; further heads go on <costmap_topic>/<head>."""
+    overlay_topic: str = "/flint/traversability"
+    """Image topic of the first head's traversability painted over the camera image."""
+    overlay_every: int = 1
+    """Write the overlay image every n-th frame (0 = never): it is most of the sink's cost."""
+    overlay_width: int = 640
+    """Width in pixels of the overlay and label images (aspect kept, never enlarged; 0 = the
+    camera's): a 1280x720 rgb8 image is 2.7 MB a frame to copy and store, 640 wide a quarter."""
+    labels_topic: str = "/flint/labels"
+    """Image topics <labels_topic>/<strategy> of label strategies previewed on the stream."""
+    overwrite: bool = False
+    """Replace an existing bag at path."""
+    odom_frame: str = "odom"
+    """Parent frame of the robot pose written on /tf."""
+    base_frame: str = "base_link"
+    """Robot body frame: child of odom_frame on /tf, parent of the camera on /tf_static."""
+
+
 class Rosbag2Sink(CostmapSink):
     """Writes costmaps, overlays and tf of every estimate to a rosbag2 MCAP directory."""
 
     name = "mcap"
 
-    @dataclass
-    class Config:
-        path: str
-        """Output rosbag2 directory (metadata.yaml + .mcap); it must not exist unless overwrite."""
-        costmap_topic: str = "/flint/costmap"
-        """OccupancyGrid topic of the first head; further heads go on <costmap_topic>/<head>."""
-        overlay_topic: str = "/flint/traversability"
-        """Image topic of the first head's traversability painted over the camera image."""
-        overlay_every: int = 1
-        """Write the overlay image every n-th frame (0 = never): it is most of the sink's cost."""
-        overlay_width: int = 640
-        """Width in pixels of the overlay and label images (aspect kept, never enlarged; 0 = the
-        camera's): a 1280x720 rgb8 image is 2.7 MB a frame to copy and store, 640 wide a quarter."""
-        labels_topic: str = "/flint/labels"
-        """Image topics <labels_topic>/<strategy> of label strategies previewed on the stream."""
-        overwrite: bool = False
-        """Replace an existing bag at path."""
-        odom_frame: str = "odom"
-        """Parent frame of the robot pose written on /tf."""
-        base_frame: str = "base_link"
-        """Robot body frame: child of odom_frame on /tf, parent of the camera on /tf_static."""
+    Config = Rosbag2SinkConfig
 
     def __init__(self, config: Any = None) -> None:
         super().__init__(config)

@@ -151,37 +151,40 @@ def _subfolders(root: Path, marker: str) -> str:
     return ", ".join(found) or "none"
 
 
+@dataclass
+class TartanDriveFolderSourceConfig:
+    root: str
+    """Run folder, e.g. ``kitti/all_topics/2023-11-14-14-45-20_gupta`` with its images untarred."""
+    camera: str = "image_left_color"
+    """Image folder: image_left_color (RGB), image_left or image_right (rectified mono)."""
+    odometry: str = "super_odom"
+    """Odometry folder (super_odom, gps_odom, tartanvo_odom); "" gives frames without a pose.
+    Its pose is taken as that of the ``vehicle`` frame."""
+    intrinsics: list[float] = field(default_factory=lambda: list(MULTISENSE_RECT_INTRINSICS))
+    """fx, fy, cx, cy of the rectified images at ``image_size`` (default: the dataset's P)."""
+    image_size: list[int] = field(default_factory=lambda: list(MULTISENSE_SIZE))
+    """Width, height the intrinsics hold for; images of another size get them scaled."""
+    extrinsics: list[float] = field(default_factory=lambda: list(VEHICLE_LEFT_CAMERA))
+    """x, y, z, qx, qy, qz, qw of the left optical frame in ``vehicle`` (T_vehicle_camera);
+    image_right adds the stereo baseline along the optical x axis."""
+    camera_height_m: float = 1.8
+    """Height of the left camera above flat ground. Not in the dataset's calibration: 1.8 m is
+    what a third-party TartanDrive 2.0 loader assumes; measure it for metric costmaps."""
+    swap_red_blue: bool = False
+    """The converter wrote the message bytes with cv2.imwrite, so PNGs of a bgr8 topic hold true
+    colours; set this for runs whose image_rect_color was rgb8 (red and blue swapped)."""
+    tolerance_s: float = 0.05
+    """Largest gap between an image stamp and the nearest odometry row."""
+    max_frames: int = 0
+    """Stop after this many frames (0 = all)."""
+
+
 class TartanDriveFolderSource(FrameSource):
     """Frames from one run of TartanDrive 2.0's per-modality release: images, stamps, odometry."""
 
     name = "tartandrive"
 
-    @dataclass
-    class Config:
-        root: str
-        """Run folder, e.g. ``kitti/all_topics/2023-11-14-14-45-20_gupta`` with its images untarred."""
-        camera: str = "image_left_color"
-        """Image folder: image_left_color (RGB), image_left or image_right (rectified mono)."""
-        odometry: str = "super_odom"
-        """Odometry folder (super_odom, gps_odom, tartanvo_odom); "" gives frames without a pose.
-        Its pose is taken as that of the ``vehicle`` frame."""
-        intrinsics: list[float] = field(default_factory=lambda: list(MULTISENSE_RECT_INTRINSICS))
-        """fx, fy, cx, cy of the rectified images at ``image_size`` (default: the dataset's P)."""
-        image_size: list[int] = field(default_factory=lambda: list(MULTISENSE_SIZE))
-        """Width, height the intrinsics hold for; images of another size get them scaled."""
-        extrinsics: list[float] = field(default_factory=lambda: list(VEHICLE_LEFT_CAMERA))
-        """x, y, z, qx, qy, qz, qw of the left optical frame in ``vehicle`` (T_vehicle_camera);
-        image_right adds the stereo baseline along the optical x axis."""
-        camera_height_m: float = 1.8
-        """Height of the left camera above flat ground. Not in the dataset's calibration: 1.8 m is
-        what a third-party TartanDrive 2.0 loader assumes; measure it for metric costmaps."""
-        swap_red_blue: bool = False
-        """The converter wrote the message bytes with cv2.imwrite, so PNGs of a bgr8 topic hold true
-        colours; set this for runs whose image_rect_color was rgb8 (red and blue swapped)."""
-        tolerance_s: float = 0.05
-        """Largest gap between an image stamp and the nearest odometry row."""
-        max_frames: int = 0
-        """Stop after this many frames (0 = all)."""
+    Config = TartanDriveFolderSourceConfig
 
     def __init__(self, config: Any = None) -> None:
         super().__init__(config)

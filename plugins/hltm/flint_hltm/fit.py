@@ -9,27 +9,58 @@ from __future__ import annotations
 
 import json
 import logging
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import DictConfig
 from tqdm import tqdm
 
+from flint.assemble import apply_process_options, build_plugin, top_level_options
+from flint.core.command import Command
 from flint.core.errors import ConfigError
 from flint.core.heads import TraversabilityMLP
-from flint.core.interfaces import Backbone, Command, FrameSource
+from flint.core.interfaces import Backbone, FrameSource
 from flint.core.labels import mask_to_patch_labels
 from flint.core.training import TrainConfig, auroc, fit_mlp
 from flint.io.checkpoint import HeadMetadata, file_fingerprint, save_head
-from flint.plugins.commands import apply_process_options
 
 log = logging.getLogger(__name__)
 LABEL = "label"
 
 
+@dataclass
+class PatchLabelOptions:
+    """How a per-pixel label image becomes patch labels."""
+
+    positive: int = 1
+    """Label value of traversable pixels (the simulator's /gt/traversable: 1)."""
+    negative: int = 0
+    """Label value of non-traversable pixels; any other value (sky, robot, 255) abstains."""
+    min_agreement: float = 0.75
+    """A patch takes a label only when this fraction of its pixels agree."""
+
+
+@dataclass
+class HltmFitOptions:
+    """The top-level options of ``flint hltm fit`` (source and backbone are their own groups)."""
+
+    labels: PatchLabelOptions = field(default_factory=PatchLabelOptions)
+    """Label values in the ground-truth image."""
+    val_fraction: float = 0.15
+    """Fraction of the frames (the last ones, by time) held out for validation."""
+    train: TrainConfig = field(default_factory=TrainConfig)
+    """Optimiser settings (the paper's defaults)."""
+    out: str = "heads/hltm.safetensors"
+    """Where the head checkpoint is written."""
+    threads: int = 0
+    """torch intra-op threads (0 = torch's default)."""
+    progress: bool = True
+    """Show progress bars."""
+
+
 def patch_dataset(
-    source: FrameSource, backbone: Backbone, labels_cfg: DictConfig, progress: bool
+    source: FrameSource, backbone: Backbone, labels_cfg: PatchLabelOptions, progress: bool
 ) -> list[tuple[torch.Tensor, torch.Tensor]]:
     """Per frame: (features (n, D), labels (n,)) of its non-abstaining patches (subsample with
     the source's own option, e.g. ``source.every``, so skipped frames are never decoded)."""
@@ -71,14 +102,15 @@ class HltmFit(Command):
     name = "hltm fit"
     help = "train the human-labelled baseline head on per-pixel labels recorded in a bag"
     config_name = "hltm_fit"
+    options = HltmFitOptions
 
     def run(self, cfg: Any) -> int:
-        apply_process_options("INFO", cfg.threads)
-        reg = self.registry
-        backbone = reg.create("backbone", cfg.backbone.name, cfg.backbone)
-        source = reg.create("source", cfg.source.name, cfg.source)
-        per_frame = patch_dataset(source, backbone, cfg.labels, cfg.progress)
-        n_val = round(len(per_frame) * cfg.val_fraction)
+        opts: HltmFitOptions = top_level_options(HltmFitOptions, cfg)
+        apply_process_options("INFO", opts.threads)
+        backbone = build_plugin(self.registry, "backbone", cfg.backbone)
+        source = build_plugin(self.registry, "source", cfg.source)
+        per_frame = patch_dataset(source, backbone, opts.labels, opts.progress)
+        n_val = round(len(per_frame) * opts.val_fraction)
         if len(per_frame) - n_val < 1:
             raise ConfigError(f"only {len(per_frame)} labelled frames: record a longer log")
         train, val = per_frame[: len(per_frame) - n_val], per_frame[len(per_frame) - n_val :]
@@ -86,8 +118,8 @@ class HltmFit(Command):
         print(
             f"training on {len(x)} patches from {len(train)} frames ({float(y.float().mean()):.0%} traversable)"
         )
-        train_opts = {str(k): v for k, v in cfg.train.items()}
-        mlp = _fit(x, y, TrainConfig(**train_opts), cfg.progress)
+        train_opts = asdict(opts.train)
+        mlp = _fit(x, y, opts.train, opts.progress)
         metrics = evaluate(mlp, *_stack(val)) if val else {}
         meta = HeadMetadata(
             backbone.backbone_id,
@@ -96,7 +128,7 @@ class HltmFit(Command):
             training={**train_opts, "frames": len(train), "patches": len(x), "val": metrics},
             dataset_fingerprint=_fingerprint(Path(cfg.source.path)),
         )
-        path = save_head(cfg.out, mlp, meta)
+        path = save_head(opts.out, mlp, meta)
         print(f"held-out: {json.dumps(metrics)}")
         print(f"wrote {path}")
         return 0

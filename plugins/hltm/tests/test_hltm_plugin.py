@@ -13,5 +13,5 @@ def test_registers_through_its_entry_point() -> None:
 def test_head_config_composes(monkeypatch) -> None:
     monkeypatch.setenv("FLINT_HEADS", "/data/heads")
     cfg = compose_config(Registry.load(), "run", ["+head=hltm", "source.path=x.bag"])
-    assert cfg.head.hltm.type == "mlp"
+    assert cfg.head.hltm.name == "mlp"
     assert cfg.head.hltm.checkpoint == "/data/heads/hltm.safetensors"

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-from flint.core.interfaces import Command
+from flint.core.command import Command
 from flint_sim.config import PreviewConfig, RecordConfig, to_dataclass
 
 
@@ -20,6 +20,7 @@ class SimRecord(Command):
         "record a simulated drive: flint sim record world=forest seed=3 duration=60 out=runs/x"
     )
     config_name: ClassVar[str | None] = "sim_record"
+    options: ClassVar[type | None] = RecordConfig
 
     def run(self, cfg: Any) -> int:
         from flint_sim.recorder import record
@@ -41,6 +42,7 @@ class SimPreview(Command):
     name: ClassVar[str] = "sim preview"
     help: ClassVar[str] = "preview a world: flint sim preview world=meadow seed=1 out=meadow.png"
     config_name: ClassVar[str | None] = "sim_preview"
+    options: ClassVar[type | None] = PreviewConfig
 
     def run(self, cfg: Any) -> int:
         from flint_sim.preview import write_preview

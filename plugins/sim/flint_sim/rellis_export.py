@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from flint.core.errors import ConfigError
 from flint.core.types import CameraModel
 from flint.io.rellis3d import Rellis3DWriter
 from flint_sim.ontology import to_rellis
@@ -21,7 +22,7 @@ class RellisExporter:
         self, root: str | Path, every: int = 1, *, sequence: str = "00000", overwrite: bool = False
     ) -> None:
         if every < 1:
-            raise ValueError(f"rellis_every must be >= 1, got {every}")
+            raise ConfigError(f"rellis_every must be >= 1, got {every}")
         self.writer = Rellis3DWriter(root, sequence=sequence, split="test", overwrite=overwrite)
         self.every = every
         self._seen = 0

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import cv2
 import pytest
-from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
+from flint.config import compose_config
 from flint.core.errors import ConfigError
 from flint.core.registry import Registry
 from flint_sim.commands import SimPreview, SimRecord
@@ -32,15 +32,14 @@ SMALL = [
 
 
 def _compose(name: str, overrides: list[str]):
-    with initialize_config_module("flint_sim.conf", version_base=None):
-        return compose(name, overrides=overrides)
+    return compose_config(Registry.load(), name, overrides)
 
 
 @pytest.mark.parametrize(
     ("config_name", "schema"), [("sim_record", RecordConfig), ("sim_preview", PreviewConfig)]
 )
 def test_packaged_yaml_equals_the_schema_defaults(config_name: str, schema: type) -> None:
-    """The yaml lists every field (so any can be overridden) with the dataclass defaults."""
+    """The composed config holds every field (so any can be overridden) with the dataclass defaults."""
     cfg = _compose(config_name, ["out=x"])
     defaults = OmegaConf.to_container(OmegaConf.structured(schema(out="x")))
     composed = OmegaConf.to_container(cfg)
@@ -60,7 +59,7 @@ def test_every_biome_yaml_is_complete_and_valid(biome: str) -> None:
 def test_record_command_writes_a_bag_and_prints_the_rate(tmp_path: Path, capsys) -> None:
     out = tmp_path / "run"
     cfg = _compose("sim_record", ["world=meadow", "seed=2", "duration=1", f"out={out}", *SMALL])
-    assert SimRecord().run(cfg) == 0
+    assert SimRecord(registry=Registry.load()).run(cfg) == 0
     assert (out / "metadata.yaml").is_file()
     assert "frames/s at 96 px width" in capsys.readouterr().out
 
@@ -68,19 +67,19 @@ def test_record_command_writes_a_bag_and_prints_the_rate(tmp_path: Path, capsys)
 def test_record_command_without_out_says_what_to_pass() -> None:
     cfg = _compose("sim_record", ["duration=1"])
     with pytest.raises(ConfigError, match="out="):
-        SimRecord().run(cfg)
+        SimRecord(registry=Registry.load()).run(cfg)
 
 
 def test_misspelled_option_is_an_error(tmp_path: Path) -> None:
     cfg = OmegaConf.create({"out": str(tmp_path / "x"), "durration": 3})
     with pytest.raises(ConfigError, match="durration"):
-        SimRecord().run(cfg)
+        SimRecord(registry=Registry.load()).run(cfg)
 
 
 def test_preview_command_writes_a_contact_sheet(tmp_path: Path) -> None:
     out = tmp_path / "sheet.png"
     cfg = _compose("sim_preview", ["world=arid", "frames=2", "spacing_s=1", f"out={out}", *SMALL])
-    assert SimPreview().run(cfg) == 0
+    assert SimPreview(registry=Registry.load()).run(cfg) == 0
     sheet = cv2.imread(str(out))
     assert sheet.shape[0] == 2 * (51 + 4) and sheet.shape[1] == 3 * (96 + 4)
 

@@ -13,5 +13,5 @@ def test_registers_through_its_entry_point() -> None:
 def test_head_config_composes(monkeypatch) -> None:
     monkeypatch.setenv("FLINT_HEADS", "/data/heads")
     cfg = compose_config(Registry.load(), "run", ["+head=stego", "source.path=x.bag"])
-    assert cfg.head.stego.type == "mlp"
+    assert cfg.head.stego.name == "mlp"
     assert cfg.head.stego.checkpoint == "/data/heads/stego.safetensors"

@@ -13,5 +13,5 @@ def test_registers_through_its_entry_point() -> None:
 def test_head_config_composes(monkeypatch) -> None:
     monkeypatch.setenv("FLINT_HEADS", "/data/heads")
     cfg = compose_config(Registry.load(), "run", ["+head=traj", "source.path=x.bag"])
-    assert cfg.head.traj.type == "mlp"
+    assert cfg.head.traj.name == "mlp"
     assert cfg.head.traj.checkpoint == "/data/heads/traj.safetensors"

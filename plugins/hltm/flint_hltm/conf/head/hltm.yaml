@@ -1,5 +1,5 @@
 # @package head.hltm
 # The MLP head trained with hltm labels. Default location: $FLINT_HEADS/hltm.safetensors (FLINT_HEADS
 # defaults to ./heads); override with head.hltm.checkpoint=PATH.
-type: mlp
+name: mlp
 checkpoint: ${oc.env:FLINT_HEADS,heads}/hltm.safetensors

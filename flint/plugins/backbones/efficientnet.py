@@ -193,6 +193,18 @@ def check_input_size(size: list[int] | tuple[int, ...]) -> tuple[int, int]:
     return int(size[0]), int(size[1])
 
 
+@dataclass
+class EfficientNetLite0Config:
+    """Options of the EfficientNet-Lite0 backbone."""
+
+    input_size: list[int] = field(default_factory=lambda: [512, 512])
+    """(H, W) every image is resized to (aspect ratio not kept); any positive multiples of
+    16 are accepted, others are a ConfigError. The grid is (H/16, W/16): 32x32 at 512x512."""
+    runtime: str = "eager"
+    """How the forward runs: eager (PyTorch fp32) or a fast runtime of flint.runtime, e.g.
+    openvino_bf16 (needs openvino); see docs/speed.md for what wins on which CPU."""
+
+
 class EfficientNetLite0(Backbone):
     """Frozen ImageNet EfficientNet-Lite0 giving a 472-channel stride-16 grid (~30 ms per
     512x512 frame on two cores).
@@ -214,25 +226,16 @@ class EfficientNetLite0(Backbone):
     mean = (127.0 / 255.0, 127.0 / 255.0, 127.0 / 255.0)
     std = (128.0 / 255.0, 128.0 / 255.0, 128.0 / 255.0)
 
-    @dataclass
-    class Config:
-        """Options of the EfficientNet-Lite0 backbone."""
-
-        input_size: list[int] = field(default_factory=lambda: [512, 512])
-        """(H, W) every image is resized to (aspect ratio not kept); any positive multiples of
-        16 are accepted, others are a ConfigError. The grid is (H/16, W/16): 32x32 at 512x512."""
-        runtime: str = "eager"
-        """How the forward runs: eager (PyTorch fp32) or a fast runtime of flint.runtime, e.g.
-        openvino_bf16 (needs openvino); see docs/speed.md for what wins on which CPU."""
+    Config = EfficientNetLite0Config
 
     @classmethod
     def from_config(cls, config: Any) -> Backbone:
         """Load the network, then move its forward onto ``config.runtime``."""
-        from flint.runtime import accelerate
+        from flint.plugins.backbones.runtime import accelerate
 
         return accelerate(cls(config), config.runtime)
 
-    def __init__(self, config: Config | None = None) -> None:
+    def __init__(self, config: EfficientNetLite0Config | None = None) -> None:
         super().__init__(config)
         self.input_size = check_input_size(self.config.input_size)
         self.net = load_network()
@@ -242,7 +245,7 @@ class EfficientNetLite0(Backbone):
         multiples of 16."""
         h, w = batch.shape[-2:]
         if h % 16 or w % 16:
-            raise ValueError(f"efficientnet_lite0 needs H and W multiples of 16, got {h}x{w}")
+            raise ConfigError(f"efficientnet_lite0 needs H and W multiples of 16, got {h}x{w}")
         s8, s16, s32 = self.net.taps(batch)
         grid = s16.shape[-2:]
         s8 = F.avg_pool2d(s8, 2)

@@ -12,10 +12,10 @@ from collections.abc import Sequence
 from typing import Any
 
 from flint import __version__
-from flint.bench import Measurements, Variant
-from flint.bench_ops import as_report, breakdown_text
+from flint.bench.harness import Measurements, Variant
+from flint.bench.ops import as_report, breakdown_text
 from flint.core.timing import format_table
-from flint.runtime import MIN_COSINE, get_runtime
+from flint.plugins.backbones.runtime import MIN_COSINE, get_runtime
 
 PAPER_REFERENCE = {
     "ms_per_frame": 68.2,

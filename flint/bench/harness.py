@@ -15,106 +15,28 @@ import logging
 import tempfile
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from flint.bench_frames import SyntheticConfig, SyntheticFrameSource
-from flint.bench_measure import backbone_flops, head_costs, head_flops, machine, matmul_gflops
-from flint.bench_ops import breakdowns
+from flint.assemble import build_config_for, build_group
+from flint.bench.frames import SyntheticConfig, SyntheticFrameSource
+from flint.bench.measure import backbone_flops, head_costs, head_flops, machine, matmul_gflops
+from flint.bench.ops import breakdowns
+from flint.bench.options import RANDOM_WEIGHTS, BenchOptions
 from flint.core.errors import ConfigError, PluginError
-from flint.core.heads import MLPHead, resolve_precision
-from flint.core.interfaces import Backbone, CostmapSink
+from flint.core.heads import MLPHead, random_mlp_head, resolve_precision
+from flint.core.interfaces import Backbone
 from flint.core.ipm import GridSpec, GroundProjector
 from flint.core.pipeline import Pipeline
 from flint.core.registry import Registry
 from flint.core.timing import StageTimer
-from flint.plugins.commands import build_config_for
-from flint.runtime import accelerate, feature_cosine, get_runtime
-from flint.testing import random_head
+from flint.plugins.backbones.runtime import accelerate, feature_cosine
 
 log = logging.getLogger(__name__)
-
-RANDOM_WEIGHTS = "random"
-"""``backbone.weights=random``: a randomly initialised model, for timing without the weights."""
-
-_GROUPS = ("backbone", "costmap", "sink")
-
-
-@dataclass
-class BenchOptions:
-    """Options of ``flint bench`` (lists are compared against each other in one run)."""
-
-    runtime: list[str] = field(default_factory=lambda: ["eager"])
-    """Backbone runtimes to compare (flint.runtime); the first is the baseline of the ratios."""
-    threads: list[int] = field(default_factory=lambda: [2])
-    """torch / runtime intra-op thread counts to compare (0 = torch's default)."""
-    prefetch: list[int] = field(default_factory=lambda: [0])
-    """Frames decoded ahead on a second thread (0 = none), to compare."""
-    overlap: list[bool] = field(default_factory=lambda: [False])
-    """Heads, IPM and sinks on a second thread while the backbone encodes the next frame."""
-    heads: int = 4
-    """Random MLP heads (D -> 512 -> 1) on the shared backbone pass; timing only."""
-    head_precision: str = "auto"
-    """Precision of the fused heads, as ``flint run head_precision=`` (fp32, bf16, auto)."""
-    resolution: list[int] = field(default_factory=list)
-    """Backbone input [H, W] or [S] (square); empty = the backbone config's input_size."""
-    batch: int = 1
-    """Frames per backbone pass."""
-    warmup: int = 3
-    """Untimed batches per variant before the repeats (compilation, caches)."""
-    repeats: int = 5
-    """Timed rounds; every figure is the min and median over them."""
-    frames: int = 20
-    """Frames per variant per round."""
-    image_size: list[int] = field(default_factory=lambda: [720, 1280])
-    """[H, W] of the synthetic camera images."""
-    frame_encoding: str = "jpeg"
-    """How the synthetic frames arrive: jpeg (decoded every frame), or raw bgr8 / rgb8."""
-    matmul_size: int = 2048
-    """n of the n x n fp32 matmul that measures the machine's GFLOP/s."""
-    cosine_frames: int = 2
-    """Frames on which each runtime's features are compared with fp32 eager."""
-    out: str = ""
-    """Write the JSON report to this path (empty = print only)."""
-    scratch: str = ""
-    """Folder for sink output and random weights (empty = a temporary folder, removed)."""
-    breakdown: bool = False
-    """Also profile the backbone (eager, and OpenVINO runtimes compared): ms and GFLOP/s per
-    operator kind (matmul, attention, convolution, the rest)."""
-    progress: bool = True
-    log_level: str = "WARNING"
-
-    @classmethod
-    def from_config(cls, cfg: DictConfig) -> BenchOptions:
-        """The top-level keys of the bench config; a single value is accepted for a list."""
-        raw = OmegaConf.to_container(cfg, resolve=False)
-        assert isinstance(raw, dict)
-        opts = {k: v for k, v in raw.items() if k not in _GROUPS}
-        for f in fields(cls):
-            if f.name in opts and _is_list(f.type) and not isinstance(opts[f.name], list):
-                opts[f.name] = [opts[f.name]]
-        options: BenchOptions = build_config_for(cls, OmegaConf.create(opts))
-        options.check()
-        return options
-
-    def check(self) -> None:
-        for name in self.runtime:
-            get_runtime(name)
-        positive = {"repeats": self.repeats, "frames": self.frames, "batch": self.batch}
-        bad = [f"{k}={v}" for k, v in positive.items() if v < 1]
-        if bad or self.heads < 1 or len(self.resolution) > 2:
-            raise ConfigError(
-                f"flint bench needs repeats, frames, batch and heads >= 1 and resolution [H, W] "
-                f"or [S]; got {', '.join(bad) or f'heads={self.heads}, resolution={self.resolution}'}"
-            )
-
-
-def _is_list(annotation: Any) -> bool:
-    return str(annotation).startswith("list")
 
 
 @dataclass
@@ -138,7 +60,7 @@ class Variant:
 
 @dataclass
 class Measurements:
-    """Everything timed, for :mod:`flint.bench_report`."""
+    """Everything timed, for :mod:`flint.bench.report`."""
 
     options: BenchOptions
     backbone: dict[str, Any]
@@ -167,13 +89,14 @@ def run_bench(registry: Registry, cfg: DictConfig) -> Measurements:
             SyntheticConfig(image_size=list(opts.image_size), encoding=opts.frame_encoding)
         )
         heads = {
-            f"random{i}": random_head(base, seed=i, strategy="random") for i in range(opts.heads)
+            f"random{i}": random_mlp_head(base, seed=i, strategy="random")
+            for i in range(opts.heads)
         }
         grid: GridSpec = build_config_for(GridSpec, cfg.costmap)
         variants, failed = build_variants(base, opts, source)
         info["gflop_per_frame"] = backbone_flops(base, opts.batch) / 1e9
         heads_info = _heads_info(heads, base, opts.head_precision)
-        sinks = _sinks(registry, cfg)
+        sinks = list(build_group(registry, "sink", cfg).values())
         pipelines = {
             v.label: Pipeline(v.backbone, heads, grid, sinks, head_precision=opts.head_precision)
             for v in variants
@@ -247,7 +170,7 @@ def build_backbone(
 def random_weights(cls: type, scratch: Path) -> Path:
     """A Hugging Face directory with a randomly initialised model of ``cls``'s architecture
     (seed 0), loaded through the backbone's real weight loader."""
-    from flint.plugins.dinov3 import DinoV3ViTS16
+    from flint.plugins.backbones.dinov3 import DinoV3ViTS16
 
     if not (isinstance(cls, type) and issubclass(cls, DinoV3ViTS16)):
         raise ConfigError(
@@ -292,11 +215,6 @@ def build_variants(
     if not variants:
         raise PluginError(f"no runtime could be built: {failed}")
     return variants, failed
-
-
-def _sinks(registry: Registry, cfg: DictConfig) -> list[CostmapSink]:
-    node = cfg.get("sink") or {}
-    return [registry.create("sink", sub.get("name", n), sub) for n, sub in node.items()]
 
 
 def _heads_info(heads: dict[str, MLPHead], base: Backbone, precision: str) -> dict[str, Any]:

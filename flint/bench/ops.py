@@ -18,7 +18,7 @@ from typing import Any
 
 import torch
 
-from flint.bench_measure import flop_counter
+from flint.bench.measure import flop_counter
 from flint.core.interfaces import Backbone
 
 MATMUL, ATTENTION, CONVOLUTION = "matmul (linear)", "attention", "convolution"
@@ -93,7 +93,7 @@ def openvino_breakdown(
     """The same per OpenVINO node kind, for the model compiled at ``precision`` (f32, bf16)."""
     import openvino as ov
 
-    from flint.runtime import BackboneModule, openvino_model
+    from flint.plugins.backbones.runtime import BackboneModule, openvino_model
 
     h, w = backbone.input_size
     example = torch.zeros(1, 3, h, w)

@@ -20,7 +20,7 @@ from safetensors import SafetensorError
 
 from flint.core.errors import CheckpointError, ConfigError, PluginError
 from flint.core.interfaces import Backbone
-from flint.plugins import _dinov3_official as official
+from flint.plugins.backbones import _dinov3_official as official
 
 if TYPE_CHECKING:
     from transformers import DINOv3ViTConfig, DINOv3ViTModel
@@ -138,7 +138,7 @@ class DinoV3ViTS16(Backbone):
     @classmethod
     def from_config(cls, config: Any) -> Backbone:
         """Load the weights, then move the forward onto ``config.runtime``."""
-        from flint.runtime import accelerate
+        from flint.plugins.backbones.runtime import accelerate
 
         return accelerate(cls(config), config.runtime)
 
@@ -164,7 +164,7 @@ class DinoV3ViTS16(Backbone):
         b, _, h, w = batch.shape
         p = self.patch_size
         if h % p or w % p:
-            raise ValueError(f"{self.name} needs H and W divisible by {p}, got {h}x{w}")
+            raise ConfigError(f"{self.name} needs H and W divisible by {p}, got {h}x{w}")
         with torch.inference_mode():
             tokens = self.model(pixel_values=batch).last_hidden_state  # (B, 1 + R + hw, D)
             patches = tokens[:, self.num_prefix_tokens :, :]

@@ -22,6 +22,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+import cv2
 import numpy as np
 import torch
 from torch import nn
@@ -275,11 +276,21 @@ def get_runtime(name: str) -> Runtime:
         ) from None
 
 
-def synthetic_images(size: tuple[int, int], count: int = 8, seed: int = 0) -> list[np.ndarray]:
-    """``count`` textured ``(H, W, 3)`` uint8 RGB images (see :mod:`flint.bench_frames`): the
-    calibration set when no real frames are given, fine for timing, not for deployment."""
-    from flint.bench_frames import synthetic_image
+def synthetic_image(height: int, width: int, seed: int) -> np.ndarray:
+    """An ``(H, W, 3)`` uint8 RGB image: multi-scale smooth noise over a vertical gradient."""
+    rng = np.random.default_rng(seed)
+    img = np.zeros((height, width, 3), np.float32)
+    for pixels, weight in ((160, 0.5), (40, 0.3), (10, 0.2)):  # blob sizes in pixels
+        cells = max(2, width // pixels)
+        coarse = rng.random((max(2, height * cells // width), cells, 3), dtype=np.float32)
+        img += weight * cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
+    ramp = np.linspace(0.3, -0.2, height, dtype=np.float32)[:, None, None]
+    return np.clip((img + ramp) * 255.0, 0, 255).astype(np.uint8)
 
+
+def synthetic_images(size: tuple[int, int], count: int = 8, seed: int = 0) -> list[np.ndarray]:
+    """``count`` textured ``(H, W, 3)`` uint8 RGB images (:func:`synthetic_image`): the
+    calibration set when no real frames are given, fine for timing, not for deployment."""
     return [synthetic_image(size[0], size[1], seed + i) for i in range(count)]
 
 

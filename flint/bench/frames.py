@@ -20,23 +20,11 @@ import numpy as np
 
 from flint.core.errors import ConfigError
 from flint.core.interfaces import FrameSource
-from flint.core.types import Frame
+from flint.core.types import Frame, forward_camera
 from flint.io.ros_convert import decode_rgb, image_to_rgb
-from flint.testing import forward_camera
+from flint.plugins.backbones.runtime import synthetic_image
 
 JPEG_QUALITY = 90
-
-
-def synthetic_image(height: int, width: int, seed: int) -> np.ndarray:
-    """An ``(H, W, 3)`` uint8 RGB image: multi-scale smooth noise over a vertical gradient."""
-    rng = np.random.default_rng(seed)
-    img = np.zeros((height, width, 3), np.float32)
-    for pixels, weight in ((160, 0.5), (40, 0.3), (10, 0.2)):  # blob sizes in pixels
-        cells = max(2, width // pixels)
-        coarse = rng.random((max(2, height * cells // width), cells, 3), dtype=np.float32)
-        img += weight * cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
-    ramp = np.linspace(0.3, -0.2, height, dtype=np.float32)[:, None, None]
-    return np.clip((img + ramp) * 255.0, 0, 255).astype(np.uint8)
 
 
 def encode_jpeg(image: np.ndarray) -> bytes:

@@ -1,4 +1,4 @@
-"""Built-in ``flint bench`` command (the measuring is in flint/bench.py)."""
+"""``flint bench``: the command of the speed harness (the measuring is in :mod:`flint.bench`)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ import logging
 from pathlib import Path
 from typing import Any
 
+from flint.bench.options import BenchOptions
+from flint.core.command import Command
 from flint.core.hookspecs import Register, hookimpl
-from flint.core.interfaces import Command
 
 
 class BenchCommand(Command):
@@ -20,10 +21,11 @@ class BenchCommand(Command):
         "synthetic frames with random heads (runtime=[eager,openvino_bf16] compares runtimes)"
     )
     config_name = "bench"
+    options = BenchOptions
 
     def run(self, cfg: Any) -> int:
-        from flint.bench import run_bench
-        from flint.bench_report import format_report, report
+        from flint.bench.harness import run_bench
+        from flint.bench.report import format_report, report
 
         logging.basicConfig(level=cfg.log_level, format="%(levelname)s %(name)s: %(message)s")
         rep = report(run_bench(self.registry, cfg))

@@ -1,0 +1,97 @@
+"""``flint run``: a source's frames through the backbone and every head into costmaps and sinks."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flint.assemble import (
+    apply_process_options,
+    build_config_for,
+    build_group,
+    build_plugin,
+    top_level_options,
+)
+from flint.config import config_groups
+from flint.core.command import Command
+from flint.core.errors import ConfigError
+from flint.core.hookspecs import Register, hookimpl
+from flint.core.ipm import GridSpec
+from flint.core.pipeline import Pipeline
+
+
+@dataclass
+class RunOptions:
+    """The top-level options of ``flint run`` (the groups source, backbone, head, strategy,
+    sink and costmap are configured in their own nodes)."""
+
+    out: str = "runs/${now:%Y%m%d-%H%M%S}"
+    """Output folder of this run (sinks write below it, plus summary.json)."""
+    batch_size: int = 1
+    """Frames per backbone pass when replaying (live sources always use 1)."""
+    max_frames: int = 0
+    """Stop after this many frames (0 = all)."""
+    head_precision: str = "auto"
+    """Precision of the fused MLP heads: fp32; bf16 (2.5-3x faster on CPUs with AMX or
+    AVX512-BF16, probabilities within ~0.002; much slower elsewhere); auto = bf16 where this
+    CPU has those bf16 units, else fp32. See docs/speed.md."""
+    prefetch: int = 0
+    """Decode this many frames ahead on a second thread (replay only; 0 = off)."""
+    overlap: bool = False
+    """Run heads, IPM and sinks of frame i on a second thread while the backbone encodes frame
+    i+1 (a win with backbone.runtime=openvino_bf16; see docs/speed.md)."""
+    threads: int = 0
+    """torch intra-op threads (0 = torch's default)."""
+    progress: bool = True
+    """Show a progress bar."""
+    log_level: str = "INFO"
+    """Python logging level."""
+
+
+class RunCommand(Command):
+    """Estimate traversability for every frame of a source and write costmaps to the sinks."""
+
+    name = "run"
+    help = "run the backbone and heads on a source (bag, live) and publish/write costmaps"
+    config_name = "run"
+    options = RunOptions
+
+    def run(self, cfg: Any) -> int:
+        opts: RunOptions = top_level_options(RunOptions, cfg)
+        apply_process_options(opts.log_level, opts.threads)
+        reg = self.registry
+        heads = build_group(reg, "head", cfg)
+        strategies = build_group(reg, "strategy", cfg)
+        if not heads and not strategies:
+            options = ", ".join(sorted(n for n, _ in config_groups(reg).get("head", [])))
+            raise ConfigError(
+                f"no head configured: add one with +head=<name> (options: {options or 'none'})"
+            )
+        grid = build_config_for(GridSpec, cfg.costmap)
+        source = build_plugin(reg, "source", cfg.source)
+        sinks = list(build_group(reg, "sink", cfg).values())
+        backbone = build_plugin(reg, "backbone", cfg.backbone)
+        pipeline = Pipeline(
+            backbone, heads, grid, sinks, strategies, head_precision=opts.head_precision
+        )
+        summary = pipeline.run(
+            source,
+            batch_size=opts.batch_size,
+            max_frames=opts.max_frames,
+            progress=opts.progress,
+            prefetch=opts.prefetch,
+            overlap=opts.overlap,
+        )
+        print(summary.table())
+        out = Path(opts.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.json").write_text(json.dumps(summary.as_dict(), indent=2))
+        print(f"summary: {out / 'summary.json'}")
+        return 0 if summary.frames else 1
+
+
+@hookimpl
+def register_commands(register: Register) -> None:
+    register(RunCommand)
