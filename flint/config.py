@@ -15,7 +15,9 @@ option gets one made from its schema (``sink=recording`` works for any registere
 
 from __future__ import annotations
 
+import difflib
 import importlib.resources
+import re
 from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
@@ -180,12 +182,30 @@ class _unlocked:
 
 def _explain(exc: Exception, overrides: Sequence[str], registry: Registry) -> str:
     msg = str(exc).strip()
+    missing = re.search(r"Could not (?:find|load) '([\w/]+)/([^'/]+)'", msg)
+    if missing:
+        msg = _unknown_option(registry, missing.group(1), missing.group(2))
+    elif "An item is already at" in msg:
+        group = msg.split("'")[1] if "'" in msg else ""
+        options = sorted(o for o, _ in config_groups(registry).get(group, []))
+        msg += f"\n(options of '{group}': {', '.join(options) or 'none installed'})"
     for ov in overrides:
         if "=" in ov:
             for option in ov.split("=", 1)[1].strip("[]").split(","):
                 hint = registry.install_hint(option.strip())
-                if hint and option.strip() in msg:
+                if hint and option.strip() in msg and hint not in msg:
                     msg += f"\n{hint}"
     if "Could not override" in msg or "not in struct" in msg:
         msg += "\n(add a new key with '+key=value'; see 'flint <command> --help' for the options)"
     return msg
+
+
+def _unknown_option(registry: Registry, group: str, option: str) -> str:
+    """'unknown sink option 'mcpa'': what the group offers, the closest one, how to install."""
+    options = sorted({o for o, _ in config_groups(registry).get(group, [])})
+    msg = f"unknown {group} option '{option}'. Available: {', '.join(options) or 'none installed'}."
+    close = difflib.get_close_matches(option, options, n=1)
+    if close:
+        msg += f" Did you mean '{close[0]}'?"
+    hint = registry.install_hint(option)
+    return msg + (f" {hint}." if hint else "")

@@ -7,7 +7,7 @@ on your own objects, e.g. ``check_backbone(MyBackbone(MyBackbone.Config()))``.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +26,7 @@ from flint.core.interfaces import (
 from flint.core.types import Estimate, Frame, PatchLabels, forward_camera
 
 __all__ = [
+    "Emitted",
     "FakeBackbone",
     "ListFrameSource",
     "RecordingSink",
@@ -38,6 +39,7 @@ __all__ = [
     "forward_camera",
     "make_frame",
     "random_head",
+    "recorded",
 ]
 
 
@@ -173,11 +175,61 @@ def check_label_strategy(strategy: LabelStrategy, sample: LabelSample) -> PatchL
     return labels
 
 
-def check_sink(sink: CostmapSink, estimates: Sequence[Estimate]) -> None:
-    """Contract: a sink opens, takes every estimate and closes without error."""
+@dataclass(frozen=True)
+class Emitted:
+    """One costmap as a sink's output holds it, read back independently of the sink."""
+
+    stamp_ns: int
+    head: str
+    data: np.ndarray | None = None
+    """The (height, width) int8 cells, where the output keeps them (a picture does not)."""
+
+
+def check_sink(
+    sink: CostmapSink,
+    estimates: Sequence[Estimate],
+    read_back: Callable[[], Iterable[Emitted]],
+    *,
+    ready: Callable[[], object] | None = None,
+) -> list[Emitted]:
+    """Contract: a sink opens, takes every estimate, closes, and emitted what it was given.
+
+    ``read_back`` reads the sink's output (a file, a subscriber's samples) after it closed,
+    without the sink's help. Each head's costmap of every estimate must be there exactly once,
+    with its stamp, and cell for cell where the output keeps cells. Anything else the sink
+    emitted must be all unknown (a live sink's staleness or shutdown grid). ``ready`` runs after
+    open and before the first write (wait for a subscriber to match). Returns what was read.
+    """
+    expected = {(e.frame.stamp_ns, h): c for e in estimates for h, c in e.costmaps.items()}
+    assert expected, "give the contract at least one estimate with a costmap"
     with sink:
+        if ready is not None:
+            ready()
         for est in estimates:
             sink.write(est)
+    got = list(read_back())
+    keys = [(g.stamp_ns, g.head) for g in got if (g.stamp_ns, g.head) in expected]
+    missing = sorted(set(expected) - set(keys))
+    assert not missing, f"{type(sink).__name__} did not emit (stamp, head) {missing}"
+    assert len(keys) == len(set(keys)), f"{type(sink).__name__} emitted a costmap twice"
+    for g in got:
+        given = expected.get((g.stamp_ns, g.head))
+        if given is None:
+            assert g.data is not None and (g.data == -1).all(), (
+                f"{type(sink).__name__} emitted {g.stamp_ns} / {g.head}, which it was not given"
+            )
+        elif g.data is not None:
+            assert np.array_equal(g.data, given.data), f"cells of {g.stamp_ns} / {g.head} differ"
+    return got
+
+
+def recorded(sink: RecordingSink) -> list[Emitted]:
+    """What a :class:`RecordingSink` kept, as :func:`check_sink` reads it back."""
+    return [
+        Emitted(e.frame.stamp_ns, h, c.data.copy())
+        for e in sink.estimates
+        for h, c in e.costmaps.items()
+    ]
 
 
 def check_source(source: FrameSource, *, min_frames: int = 1) -> list[Frame]:

@@ -32,7 +32,7 @@ from flint.config import compose_config
 from flint.core.ipm import GridSpec
 from flint.core.pipeline import Pipeline
 from flint.core.registry import Registry
-from flint.core.types import Costmap, Frame
+from flint.core.types import Costmap, Estimate, Frame
 from flint.io import ros_convert as rc
 from flint.io.dds import DdsSink, DdsSource
 from flint.io.dds_types import (
@@ -44,6 +44,7 @@ from flint.io.dds_types import (
 )
 from flint.io.ros_topics import jazzy_typestore
 from flint.testing import (
+    Emitted,
     FakeBackbone,
     ListFrameSource,
     RecordingSink,
@@ -432,10 +433,31 @@ def test_conf_takes_the_domain_from_ros_domain_id(monkeypatch: pytest.MonkeyPatc
 # --- sink=dds --------------------------------------------------------------------------------
 
 
-def test_dds_sink_meets_the_sink_contract(domain: int) -> None:
-    sink = DdsSink(DdsSink.Config(domain_id=domain))
-    check_sink(sink, pipeline().process(frames(2)))
-    assert sink.published == {"costmap": 2, "overlay": 2}
+class PacedSink(DdsSink):
+    """The DDS sink, pausing after each write like a camera-paced run, so a depth-1 (Nav2)
+    subscriber takes every grid before the next replaces it."""
+
+    def write(self, estimate: Estimate) -> None:
+        super().write(estimate)
+        time.sleep(0.1)
+
+
+def test_dds_sink_meets_the_sink_contract(domain: int, tmp_path: Path) -> None:
+    estimates = pipeline().process(frames(3))
+    last = estimates[-1].frame.stamp_ns
+    peer = Peer("subscribe", {"domain": domain, "until": last, "timeout": 30}, tmp_path)
+    sink = PacedSink(DdsSink.Config(domain_id=domain, max_age_s=0.0))
+
+    def read_back() -> list[Emitted]:
+        return [
+            Emitted(
+                g["stamp"], "h", np.asarray(g["data"], np.int8).reshape(g["height"], g["width"])
+            )
+            for g in peer.result()["grids"]
+        ]
+
+    check_sink(sink, estimates, read_back, ready=lambda: time.sleep(1.0))  # discovery on loopback
+    assert sink.published == {"costmap": 3, "overlay": 3}
 
 
 def test_subscriber_in_another_process_gets_exactly_the_pipelines_costmaps(

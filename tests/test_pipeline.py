@@ -11,14 +11,16 @@ from flint.core.heads import MLPHead, TraversabilityMLP
 from flint.core.interfaces import LabelSample, LabelStrategy
 from flint.core.ipm import GridSpec, GroundProjector
 from flint.core.pipeline import Pipeline
-from flint.core.types import PatchLabels
+from flint.core.types import Estimate, PatchLabels
 from flint.testing import (
+    Emitted,
     FakeBackbone,
     ListFrameSource,
     RecordingSink,
     check_sink,
     make_frame,
     random_head,
+    recorded,
 )
 
 SPEC = GridSpec(x_max=6.0, y_min=-3.0, y_max=3.0)
@@ -151,8 +153,32 @@ def test_recording_sink_passes_the_sink_contract() -> None:
     backbone = FakeBackbone()
     sink = RecordingSink()
     est = Pipeline(backbone, _heads(backbone, 1), SPEC).process([make_frame()])
-    check_sink(sink, est)
+    check_sink(sink, est, lambda: recorded(sink))
     assert len(sink.estimates) == 1
+
+
+def test_the_sink_contract_fails_a_sink_that_emits_nothing() -> None:
+    class Silent(RecordingSink):
+        def write(self, estimate: Estimate) -> None:
+            pass
+
+    backbone = FakeBackbone()
+    sink = Silent()
+    est = Pipeline(backbone, _heads(backbone, 1), SPEC).process([make_frame()])
+    with pytest.raises(AssertionError, match="did not emit"):
+        check_sink(sink, est, lambda: recorded(sink))
+
+
+def test_the_sink_contract_fails_a_sink_that_changes_cells() -> None:
+    backbone = FakeBackbone()
+    sink = RecordingSink()
+    est = Pipeline(backbone, _heads(backbone, 1), SPEC).process([make_frame()])
+
+    def tampered() -> list[Emitted]:
+        return [Emitted(e.stamp_ns, e.head, np.zeros_like(e.data)) for e in recorded(sink)]
+
+    with pytest.raises(AssertionError, match="differ"):
+        check_sink(sink, est, tampered)
 
 
 def test_ctrl_c_ends_the_run_but_keeps_the_summary_and_closes_sinks() -> None:

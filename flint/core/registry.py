@@ -164,9 +164,11 @@ class Registry:
         self.install_hints.append(InstallHint(prefix, distribution, install))
 
     def install_hint(self, name: str) -> str | None:
-        """How to install the plugin that provides ``name``, if a plugin registered a hint."""
+        """How to install the plugin that provides ``name``, if one registered a hint and it is
+        not installed."""
+        installed = self.distributions()
         for hint in self.install_hints:
-            if hint.matches(name):
+            if hint.matches(name) and hint.distribution not in installed:
                 return hint.message(name)
         return None
 

@@ -49,6 +49,13 @@ class LiveSinkConfig:
     max_age_s: float = 1.0
     """Publish all-unknown grids when no fresh estimate came for this long (0 = never)."""
 
+    def __post_init__(self) -> None:
+        if self.overlay_width < 0 or self.max_age_s < 0:
+            raise ConfigError(
+                f"overlay_width and max_age_s must be >= 0 (0 = the camera's width / never), "
+                f"got {self.overlay_width} and {self.max_age_s}"
+            )
+
 
 def head_topics(costmap_topic: str, heads: list[str]) -> dict[str, str]:
     """Topic of each head's costmap: the first on ``costmap_topic``, others below it."""

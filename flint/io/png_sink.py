@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from flint.core.errors import ConfigError
 from flint.core.interfaces import CostmapSink
 from flint.core.overlay import costmap_image, head_overlay
 from flint.core.types import Estimate
@@ -32,6 +33,10 @@ class PngSinkConfig:
     """Folder for the PNG files (created)."""
     every: int = 10
     """Write one picture every this many frames (1 = every frame)."""
+
+    def __post_init__(self) -> None:
+        if self.every < 1:
+            raise ConfigError(f"png sink: every must be >= 1, got {self.every}")
 
 
 class PngSink(CostmapSink):

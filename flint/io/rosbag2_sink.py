@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from flint.core.errors import ConfigError
 from flint.core.interfaces import CostmapSink
 from flint.core.overlay import (
     camera_image,
@@ -44,6 +45,13 @@ class Rosbag2SinkConfig:
     """Parent frame of the robot pose written on /tf."""
     base_frame: str = "base_link"
     """Robot body frame: child of odom_frame on /tf, parent of the camera on /tf_static."""
+
+    def __post_init__(self) -> None:
+        if self.overlay_every < 0 or self.overlay_width < 0:
+            raise ConfigError(
+                f"mcap sink: overlay_every and overlay_width must be >= 0 (0 = never / the "
+                f"camera's width), got {self.overlay_every} and {self.overlay_width}"
+            )
 
 
 class Rosbag2Sink(CostmapSink):

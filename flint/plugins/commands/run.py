@@ -17,6 +17,7 @@ from flint.assemble import (
 from flint.config import config_groups
 from flint.core.command import Command
 from flint.core.errors import ConfigError
+from flint.core.heads import resolve_precision
 from flint.core.hookspecs import Register, hookimpl
 from flint.core.ipm import GridSpec
 from flint.core.pipeline import Pipeline
@@ -60,6 +61,7 @@ class RunCommand(Command):
 
     def run(self, cfg: Any) -> int:
         opts: RunOptions = top_level_options(RunOptions, cfg)
+        resolve_precision(opts.head_precision)  # a bad value fails before anything is loaded
         apply_process_options(opts.log_level, opts.threads)
         reg = self.registry
         heads = build_group(reg, "head", cfg)

@@ -214,6 +214,12 @@ class RecordConfig:
     """Also export every ``rellis_every``-th frame in RELLIS-3D layout under this folder."""
     rellis_every: int = 10
 
+    def __post_init__(self) -> None:
+        if not self.duration > 0:
+            raise ConfigError(
+                f"sim record needs duration > 0 simulated seconds, got {self.duration}"
+            )
+
 
 @dataclass
 class PreviewConfig:
@@ -230,6 +236,13 @@ class PreviewConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     driver: DriverConfig = field(default_factory=DriverConfig)
+
+    def __post_init__(self) -> None:
+        if self.frames < 1 or not self.spacing_s > 0:
+            raise ConfigError(
+                f"sim preview needs frames >= 1 and spacing_s > 0, got frames={self.frames}, "
+                f"spacing_s={self.spacing_s}"
+            )
 
 
 T = TypeVar("T")
