@@ -114,9 +114,16 @@ def test_unknown_name_lists_what_exists_and_the_closest() -> None:
     assert "Did you mean 'efficientnet_lite0'?" in msg
 
 
-def test_unknown_first_party_name_says_how_to_install() -> None:
+def test_unknown_first_party_name_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("FLINT_DISABLE_PLUGIN_AUTOLOAD", "1")  # flint-sam3 not loaded
     with pytest.raises(UnknownPluginError, match=r"flint-sam3: pip install -e plugins/sam3"):
         Registry.load().get("segmenter", "sam3")
+
+
+def test_no_install_hint_for_a_plugin_that_is_loaded() -> None:
+    with pytest.raises(UnknownPluginError) as err:
+        Registry.load().get("segmenter", "sam3")  # flint-sam3 is loaded, it has no segmenter yet
+    assert "pip install" not in str(err.value)
 
 
 def test_disable_autoload_keeps_only_builtins(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -1,5 +1,6 @@
 # @package strategy.example_corridor
-name: example_corridor
-near_m: 1.0
-far_m: 4.0
-half_width_m: 0.4
+# The option `+strategy=example_corridor`. Its options and defaults come from CorridorConfig
+# (stored by FLINT as /schema/strategy/example_corridor); state here only what differs.
+defaults:
+  - /schema/strategy/example_corridor@_here_
+  - _self_
