@@ -10,6 +10,7 @@ practice, so a camera_info published once (latched) serves every image. Whole-ba
 
 from __future__ import annotations
 
+import json
 import logging
 from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ import numpy as np
 
 from flint.core.errors import ConfigError, FrameError, SourceError
 from flint.core.interfaces import FrameSource
+from flint.core.robot import RobotGeometry
 from flint.core.types import CameraModel, Frame
 from flint.io import ros_convert as rc
 from flint.io.bag_reader import BagLog, Undecodable, open_bag
@@ -44,6 +46,7 @@ class _Context:
     odom: PoseTrack | None
     odom_child: str
     tf: TfTree
+    ground_offset_m: float = 0.0
     cameras: dict[int, CameraModel | str] = field(default_factory=dict)
     stale_camera_logged: bool = False
 
@@ -77,9 +80,16 @@ class BagSourceConfig:
     subsamples, e.g. ``flint hltm fit source.every=2``)."""
     rectified: bool = False
     """The image topic is rectified (``*_rect``): use camera_info's P without distortion."""
-    ground_offset_m: float = 0.0
+    ground_offset_m: float | None = None
     """Height of base_frame above the ground. FLINT's ground plane is z = 0 of base_frame, so a
-    base frame above the ground (e.g. a vehicle origin at the roof) is lowered by this much."""
+    base frame above the ground (e.g. a vehicle origin at the roof) is lowered by this much.
+    None (default): from the log, the static tf base_frame -> footprint_frame (as ROS robots
+    publish base_footprint), else 0."""
+    footprint_frame: str = "base_footprint"
+    """The frame on the ground under base_frame, read for ground_offset_m when that is None."""
+    metadata_topic: str = "/sim/world"
+    """std_msgs/String JSON with the log's metadata (flint-sim writes it): its ``robot_geometry``
+    becomes :attr:`BagSource.robot_geometry`. A log without the topic is fine ("" = never read)."""
     ground_truth_topics: dict[str, str] = field(default_factory=dict)
     """Single-channel label images to attach as ``Frame.ground_truth[<name>]``, by name →
     topic (e.g. {traversable: /gt/traversable}); matched to the image by header stamp."""
@@ -165,7 +175,70 @@ class BagSource(FrameSource):
         cams.sort(key=lambda c: c[0])
         odom = PoseTrack(odom_stamps, odom_poses) if cfg.odom_topic else None
         stamps = np.array([s for s, _ in cams], dtype=np.int64)
-        return _Context(stamps, [m for _, m in cams], odom, odom_child, tf)
+        ctx = _Context(stamps, [m for _, m in cams], odom, odom_child, tf)
+        ctx.ground_offset_m = self._ground_offset(tf)
+        self._ctx = ctx
+        return ctx
+
+    def _ground_offset(self, tf: TfTree) -> float:
+        """The configured ground offset, else the static base_frame -> footprint_frame height."""
+        cfg = self.config
+        if cfg.ground_offset_m is not None:
+            return float(cfg.ground_offset_m)
+        try:
+            T = tf.lookup(cfg.base_frame, cfg.footprint_frame, 0, self._tol_ns)
+        except (NoTfPath, SkipFrame):
+            return 0.0
+        offset = -float(T[2, 3])
+        log.info(
+            "%s: ground %.4f m below %s (tf to %s)",
+            self.path,
+            offset,
+            cfg.base_frame,
+            cfg.footprint_frame,
+        )
+        return offset
+
+    def read_metadata(self) -> dict[str, Any]:
+        """The log's metadata JSON (``metadata_topic``), {} when the log has none."""
+        topic = self.config.metadata_topic
+        if not topic:
+            return {}
+        with open_bag(self.path) as bag:
+            if topic not in bag.topics:
+                return {}
+            for _, _, msg in bag.messages({topic}):
+                if isinstance(msg, Undecodable):
+                    raise SourceError(f"{self.path}: unreadable metadata on {topic}: {msg.error}")
+                try:
+                    data = json.loads(msg.data)
+                except (AttributeError, ValueError) as exc:
+                    raise SourceError(f"{self.path}: {topic} is not JSON text: {exc}") from exc
+                return data if isinstance(data, dict) else {}
+        return {}
+
+    @property
+    def robot_geometry(self) -> RobotGeometry | None:
+        """The robot geometry recorded in the log's metadata, None if it records none."""
+        values = self.read_metadata().get("robot_geometry")
+        return RobotGeometry.from_dict(values) if isinstance(values, dict) else None
+
+    def future_poses(self, stamp_ns: int, horizon_s: float, step_s: float = 0.05) -> np.ndarray:
+        """(N, 4, 4) base poses in odom from ``stamp_ns`` to ``stamp_ns + horizon_s`` (the frames'
+        base: lowered to the ground like theirs), every ``step_s``; only while frames() runs or
+        after it. Raises :class:`SkipFrame` when the log ends before the horizon."""
+        ctx = getattr(self, "_ctx", None)
+        if ctx is None:
+            raise SourceError("future_poses needs the log's odometry: iterate frames() first")
+        steps = np.arange(0.0, horizon_s + 1e-9, step_s)
+        poses = [self._pose(ctx, stamp_ns + round(t * 1e9)) for t in steps]
+        if ctx.odom is not None and stamp_ns + round(horizon_s * 1e9) > ctx.odom.stamps[-1]:
+            raise SkipFrame("log ends before the horizon", f"{horizon_s} s after {stamp_ns} ns")
+        if ctx.ground_offset_m:
+            lower = np.eye(4)
+            lower[2, 3] = ctx.ground_offset_m
+            poses = [T @ np.linalg.inv(lower) for T in poses]
+        return np.stack(poses)
 
     def _add_tf(self, tf: TfTree, msg: Any, static: bool) -> None:
         for stamped in msg.transforms:
@@ -225,9 +298,9 @@ class BagSource(FrameSource):
         frame_id = msg.header.frame_id.lstrip("/")
         T_base_camera = self._tf(ctx.tf, self.config.base_frame, frame_id, stamp)
         T_odom_base = self._pose(ctx, stamp)
-        if self.config.ground_offset_m:
+        if ctx.ground_offset_m:
             T_base_camera, T_odom_base = _lower_base(
-                self.config.ground_offset_m, T_base_camera, T_odom_base
+                ctx.ground_offset_m, T_base_camera, T_odom_base
             )
         camera = self._camera(ctx, stamp)
         image = _decode(msg, compressed)

@@ -19,6 +19,7 @@ from flint.io.rosbag2_writer import BagWriter
 
 CAMERA_FRAME = "camera_optical_frame"
 BASE_FRAME = "base_link"
+FOOTPRINT_FRAME = "base_footprint"
 ODOM_FRAME = "odom"
 
 
@@ -90,13 +91,18 @@ class SimBag:
     def world(
         self, metadata: dict[str, Any], T_base_camera: np.ndarray | None, stamp_ns: int
     ) -> None:
-        """Latched world metadata (JSON) and the static base_link -> camera transform."""
+        """Latched world metadata (JSON) and the static transforms: base_link -> base_footprint
+        (the ground under base_link, ``ground_offset_m`` below it, as ROS robots publish it) and
+        base_link -> camera."""
         text = json.dumps(metadata, sort_keys=True, default=str)
         msg = self.ts.types["std_msgs/msg/String"](data=text)
         self.writer.write(TOPICS.world, msg, stamp_ns, latched=True)
+        T_base_footprint = np.eye(4)
+        T_base_footprint[2, 3] = -float(metadata.get("ground_offset_m", 0.0))
+        edges = [rc.Transform(BASE_FRAME, FOOTPRINT_FRAME, T_base_footprint)]
         if T_base_camera is not None:
-            edge = rc.Transform(BASE_FRAME, CAMERA_FRAME, T_base_camera)
-            self.writer.write_tf([edge], stamp_ns, static=True)
+            edges.append(rc.Transform(BASE_FRAME, CAMERA_FRAME, T_base_camera))
+        self.writer.write_tf(edges, stamp_ns, static=True)
 
     def odometry(
         self, T: np.ndarray, linear: np.ndarray, angular: np.ndarray, hazard: int, stamp_ns: int

@@ -13,6 +13,7 @@ import pybullet as p
 import pybullet_data
 
 from flint.core.errors import FlintError
+from flint.core.robot import RobotGeometry
 
 #: Geometry from husky.urdf: wheel radius, joint height below base_link and track width.
 WHEEL_RADIUS_M = 0.17775
@@ -26,6 +27,15 @@ SKID_TRACK_FACTOR = 1.875
 FOOTPRINT_M = (1.0074, 0.6706)
 WHEEL_JOINTS = ("front_left_wheel", "front_right_wheel", "rear_left_wheel", "rear_right_wheel")
 MAX_WHEEL_TORQUE_NM = 60.0
+#: The same geometry as FLINT records it in every log (``/sim/world``'s ``robot_geometry``).
+HUSKY_GEOMETRY = RobotGeometry(
+    track_m=TRACK_M,
+    wheelbase_m=2 * 0.256,
+    wheel_radius_m=WHEEL_RADIUS_M,
+    wheel_width_m=0.1143,
+    footprint_length_m=FOOTPRINT_M[0],
+    footprint_width_m=FOOTPRINT_M[1],
+)
 
 
 class RobotError(FlintError):

@@ -8,6 +8,7 @@ change to the driver does not reshuffle the world.
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -19,7 +20,7 @@ from flint_sim.config import CameraConfig, DriverConfig, PhysicsConfig, WorldCon
 from flint_sim.demonstrator import Command, Demonstrator, footprint_points, on_traversable
 from flint_sim.ontology import CLASSES, C, as_metadata, lut
 from flint_sim.render import CameraRig, Rendered, lighting_at, sun_lighting
-from flint_sim.robot import Husky
+from flint_sim.robot import BASE_HEIGHT_M, HUSKY_GEOMETRY, Husky
 from flint_sim.scene import Scene, build_scene, quiet_stdout
 from flint_sim.terrain import Layout, generate_layout
 
@@ -63,6 +64,12 @@ def _divider(physics_hz: int, rate: float, what: str) -> int:
     return round(div)
 
 
+def world_seed(seed: int, biome: str) -> np.random.SeedSequence:
+    """The seed sequence of one world: the seed salted by the biome's name, so the same seed in
+    two biomes gives two different trails and drives (a zero-shot test is not a repaint)."""
+    return np.random.SeedSequence([int(seed), zlib.crc32(biome.encode())])
+
+
 def hazard_under(layout: Layout, wheels_xy: np.ndarray) -> tuple[int, float]:
     """(hazard class or 0, speed factor) of the ground under the wheels: the worst wheel wins."""
     materials = layout.material_at(wheels_xy)
@@ -92,7 +99,7 @@ class Simulation:
         self.control_div = _divider(hz, self.physics.control_hz, "control_hz")
         self.odom_div = _divider(hz, self.physics.odom_hz, "odom_hz")
         self.camera_div = _divider(hz, camera.rate_hz, "camera.rate_hz") if camera else 0
-        streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
+        streams = [np.random.default_rng(s) for s in world_seed(seed, world.name).spawn(4)]
         layout_rng, scene_rng, driver_rng, light_rng = streams
         self.layout = generate_layout(world, layout_rng)
         self.scene: Scene = build_scene(self.layout, world, scene_rng)
@@ -121,7 +128,11 @@ class Simulation:
 
     def _spawn_robot(self) -> Husky:
         trail = self.layout.trail
-        i = int(np.random.default_rng(self.seed).integers(0, len(trail.points)))
+        i = int(
+            np.random.default_rng(world_seed(self.seed, self.world.name)).integers(
+                0, len(trail.points)
+            )
+        )
         xy = trail.points[i]
         t = trail.tangent(i)
         with quiet_stdout():
@@ -219,6 +230,8 @@ class Simulation:
             "trail_length_m": self.layout.trail.length,
             "obstacles": len(self.scene.obstacles),
             "odom_frame": "odom (the simulator's world frame: odometry is ground truth)",
+            "ground_offset_m": BASE_HEIGHT_M,
+            "robot_geometry": HUSKY_GEOMETRY.as_dict(),
             "ontology": as_metadata(),
             "classes": [c.name for c in CLASSES],
         }
