@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from flint.core.errors import SourceError
+from flint.core.errors import ConfigError, SourceError
 from flint.io.rellis3d import (
     RELLIS_IDS,
     Rellis3D,
@@ -136,5 +136,77 @@ def test_writer_output_reads_back(tmp_path: Path) -> None:
     np.testing.assert_allclose(frame.camera.K, K)
     np.testing.assert_array_equal(frame.ground_truth["rellis_id"], _label(60, 96))
     assert (tmp_path / "out" / "00007" / "pylon_camera_node_label_color").is_dir()
-    with pytest.raises(FileExistsError):
+    with pytest.raises(ConfigError, match="overwrite=true"):
         Rellis3DWriter(tmp_path / "out", sequence="00007")
+
+
+K_SMALL = np.array([[100.0, 0, 47.5], [0, 100.0, 29.5], [0, 0, 1]])
+
+
+def _write_sequence(root: Path, sequence: str, n: int, t0_s: int, **kw: bool) -> list[str]:
+    """Write ``n`` frames 0.1 s apart starting at ``t0_s``; returns their stems."""
+    rng = np.random.default_rng(n)
+    with Rellis3DWriter(root, sequence=sequence, **kw) as w:
+        return [
+            w.write(
+                rng.integers(0, 255, (60, 96, 3), np.uint8),
+                _label(60, 96),
+                t0_s * 10**9 + i * 10**8,
+                K_SMALL,
+            )
+            for i in range(n)
+        ]
+
+
+def test_overwrite_replaces_the_sequence_and_keeps_other_sequences(tmp_path: Path) -> None:
+    root = tmp_path / "out"
+    _write_sequence(root, "00000", 5, 1_700_000_000)
+    other = _write_sequence(root, "00001", 2, 1_700_000_100)
+    new = _write_sequence(root, "00000", 3, 1_700_000_200, overwrite=True)
+    data = Rellis3D(root, split="test")
+    assert sorted((s.sequence, s.name) for s in data) == sorted(
+        [("00000", n) for n in new] + [("00001", n) for n in other]
+    )
+    images = sorted(p.stem for p in (root / "00000" / "pylon_camera_node").iterdir())
+    assert images == new  # the five old frames are gone from disk, not only from the list
+    colour = root / "00000" / "pylon_camera_node_label_color"
+    assert len(list(colour.iterdir())) == 3
+    assert not list(root.glob("*.tmp")) and not list(root.glob(".*.tmp"))
+
+
+def test_an_empty_overwrite_leaves_no_stale_frames(tmp_path: Path) -> None:
+    root = tmp_path / "out"
+    _write_sequence(root, "00000", 2, 1_700_000_000)
+    _write_sequence(root, "00001", 1, 1_700_000_100)
+    _write_sequence(root, "00000", 0, 1_700_000_200, overwrite=True)
+    assert not (root / "00000").exists()
+    assert [s.sequence for s in Rellis3D(root, split="test")] == ["00001"]
+
+
+def test_refused_writer_touches_nothing(tmp_path: Path) -> None:
+    root = tmp_path / "out"
+    stems = _write_sequence(root, "00000", 2, 1_700_000_000)
+    before = sorted(p.relative_to(root) for p in root.rglob("*"))
+    listing = (root / "test.lst").read_text()
+    with pytest.raises(ConfigError, match="already holds data"):
+        Rellis3DWriter(root, sequence="00000")
+    assert sorted(p.relative_to(root) for p in root.rglob("*")) == before
+    assert (root / "test.lst").read_text() == listing
+    assert [s.name for s in Rellis3D(root, split="test")] == stems
+
+
+@pytest.mark.parametrize("sequence", ["", "a/b", "../00000", "..", "a\\b", "0 1"])
+def test_bad_sequence_names_are_config_errors(tmp_path: Path, sequence: str) -> None:
+    with pytest.raises(ConfigError, match="sequence name"):
+        Rellis3DWriter(tmp_path / "out", sequence=sequence)
+    assert not (tmp_path / "out").exists()
+
+
+def test_intrinsics_changing_mid_sequence_is_a_config_error(tmp_path: Path) -> None:
+    image, label = np.zeros((60, 96, 3), np.uint8), _label(60, 96)
+    w = Rellis3DWriter(tmp_path / "out")
+    w.write(image, label, 1_700_000_000 * 10**9, K_SMALL)
+    with pytest.raises(ConfigError, match="one camera per sequence"):
+        w.write(image, label, 1_700_000_001 * 10**9, K_SMALL * 2)
+    with pytest.raises(ValueError, match="label shape"):  # a caller's bug, not a config error
+        w.write(image, label[:10], 1_700_000_002 * 10**9, K_SMALL)

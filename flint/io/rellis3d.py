@@ -14,7 +14,10 @@ file names. Label ids follow the RELLIS-3D ontology (``RELLIS_IDS``).
 
 from __future__ import annotations
 
+import os
 import re
+import shutil
+import tempfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +25,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from flint.core.errors import SourceError
+from flint.core.errors import ConfigError, SourceError
 from flint.core.types import CameraModel, Frame
 
 IMAGE_DIR = "pylon_camera_node"
@@ -77,6 +80,22 @@ def frame_name(index: int, stamp_ns: int) -> str:
     """RELLIS-3D's file stem: ``frame000104-1581624663_149`` (index, seconds, milliseconds)."""
     sec, rem = divmod(int(stamp_ns), 1_000_000_000)
     return f"frame{index:06d}-{sec}_{rem // 1_000_000:03d}"
+
+
+def check_sequence_name(sequence: str) -> None:
+    """Raise ConfigError unless ``sequence`` is a plain folder name usable in a split list."""
+    bad = (
+        not sequence
+        or sequence in (".", "..")
+        or "/" in sequence
+        or "\\" in sequence
+        or any(c.isspace() for c in sequence)
+    )
+    if bad:
+        raise ConfigError(
+            f"RELLIS-3D sequence name {sequence!r} must be a plain folder name such as "
+            "'00000' (non-empty, no path separators or spaces)"
+        )
 
 
 def stamp_of(name: str) -> int | None:
@@ -258,8 +277,14 @@ class Rellis3D:
 class Rellis3DWriter:
     """Writes images and id labels into one sequence of a RELLIS-3D tree, plus its intrinsics.
 
-    ``close`` writes ``camera_info.txt`` and appends the sequence's pairs to ``<split>.lst``, so a
-    held-out set written here reads back with ``Rellis3D(root, split=split)``.
+    ``close`` writes ``camera_info.txt`` and replaces the sequence's pairs in ``<split>.lst``
+    (other sequences' pairs stay), so several sequences can share one tree and a held-out set
+    written here reads back with ``Rellis3D(root, split=split)``.
+
+    The constructor only checks: a sequence that already holds data is refused unless
+    ``overwrite``, before anything is touched. With ``overwrite`` the old sequence's camera files
+    and its split-list entries are removed when the first frame is written (or at ``close``), so
+    the tree then holds exactly the new frames.
     """
 
     def __init__(
@@ -271,17 +296,62 @@ class Rellis3DWriter:
         jpeg_quality: int = 95,
         overwrite: bool = False,
     ) -> None:
+        check_sequence_name(sequence)
         self.root, self.sequence, self.split = Path(root), sequence, split
         self.jpeg_quality = jpeg_quality
+        self.overwrite = overwrite
         seq_dir = self.root / sequence
         if seq_dir.exists() and any(seq_dir.iterdir()) and not overwrite:
-            raise FileExistsError(
-                f"{seq_dir} already holds data; pass overwrite=True to replace it"
+            raise ConfigError(
+                f"RELLIS-3D sequence {seq_dir} already holds data; pass overwrite=true to "
+                "replace it, or another sequence (rellis_sequence=) or root (rellis_out=)"
             )
-        for sub in (IMAGE_DIR, LABEL_ID_DIR, LABEL_COLOUR_DIR):
-            (seq_dir / sub).mkdir(parents=True, exist_ok=True)
         self._lines: list[str] = []
         self._K: np.ndarray | None = None
+        self._prepared = False
+
+    def _prepare(self) -> None:
+        """Clear the old sequence (with ``overwrite``) and create its folders, once."""
+        if self._prepared:
+            return
+        self._prepared = True
+        if self.overwrite:
+            self._clear()
+        for sub in (IMAGE_DIR, LABEL_ID_DIR, LABEL_COLOUR_DIR):
+            (self.root / self.sequence / sub).mkdir(parents=True, exist_ok=True)
+
+    def _clear(self) -> None:
+        """Remove what this writer writes for the sequence: camera files and split-list pairs."""
+        seq_dir = self.root / self.sequence
+        for sub in (IMAGE_DIR, LABEL_ID_DIR, LABEL_COLOUR_DIR):
+            if (seq_dir / sub).is_dir():
+                shutil.rmtree(seq_dir / sub)
+        (seq_dir / INTRINSICS_FILE).unlink(missing_ok=True)
+        if seq_dir.is_dir() and not any(seq_dir.iterdir()):
+            seq_dir.rmdir()
+        for split in dict.fromkeys((*SPLITS, self.split)):
+            if (self.root / f"{split}.lst").is_file():
+                self._write_split(split, [])
+
+    def _write_split(self, split: str, lines: list[str]) -> None:
+        """Replace the sequence's pairs in ``<split>.lst`` by ``lines``, atomically."""
+        path = self.root / f"{split}.lst"
+        kept = []
+        if path.is_file():
+            kept = [
+                line
+                for line in path.read_text().splitlines()
+                if line.split() and Path(line.split()[0]).parts[0] != self.sequence
+            ]
+        self.root.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{split}.", suffix=".lst.tmp", dir=self.root)
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.writelines(line + "\n" for line in [*kept, *lines])
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
 
     def write(self, image: np.ndarray, label_ids: np.ndarray, stamp_ns: int, K: np.ndarray) -> str:
         """Store one RGB image ``(H, W, 3)`` and its RELLIS id label ``(H, W)``; returns the stem."""
@@ -290,7 +360,12 @@ class Rellis3DWriter:
                 f"label shape {label_ids.shape} does not match image {image.shape[:2]}"
             )
         if self._K is not None and not np.allclose(self._K, K):
-            raise ValueError("RELLIS-3D stores one camera per sequence; K changed mid-sequence")
+            raise ConfigError(
+                f"the camera intrinsics changed mid-sequence in {self.root / self.sequence}; "
+                "RELLIS-3D stores one camera per sequence: export each camera setting to its "
+                "own sequence"
+            )
+        self._prepare()
         self._K = np.asarray(K, dtype=np.float64)
         name = frame_name(len(self._lines), stamp_ns)
         seq_dir = self.root / self.sequence
@@ -305,15 +380,16 @@ class Rellis3DWriter:
         return name
 
     def close(self) -> None:
-        """Write the intrinsics and the split list entries."""
+        """Write the intrinsics and replace the sequence's split-list entries by the new ones."""
         if self._K is None:
+            if self.overwrite and not self._prepared:
+                self._clear()  # an empty re-export leaves no stale frames behind
             return
         K = self._K
         (self.root / self.sequence / INTRINSICS_FILE).write_text(
             f"{K[0, 0]:.6f} {K[1, 1]:.6f} {K[0, 2]:.6f} {K[1, 2]:.6f}\n"
         )
-        with (self.root / f"{self.split}.lst").open("a") as f:
-            f.writelines(line + "\n" for line in self._lines)
+        self._write_split(self.split, self._lines)
 
     def __enter__(self) -> Rellis3DWriter:
         return self

@@ -213,6 +213,9 @@ class RecordConfig:
     rellis_out: str | None = None
     """Also export every ``rellis_every``-th frame in RELLIS-3D layout under this folder."""
     rellis_every: int = 10
+    rellis_sequence: str = "00000"
+    """RELLIS-3D sequence (folder under ``rellis_out``) to export into; give each recording its
+    own to share one tree (``overwrite=true`` replaces only this sequence)."""
 
     def __post_init__(self) -> None:
         if not self.duration > 0:

@@ -74,6 +74,10 @@ def record(cfg: RecordConfig, progress: Callable[[RecordStats], None] | None = N
 
     if Path(cfg.out).exists() and not cfg.overwrite:
         raise ConfigError(f"output {cfg.out} already exists; pass overwrite=true or another out=")
+    # Before the bag is created, so that a refused export writes nothing.
+    exporter = RellisExporter.maybe(
+        cfg.rellis_out, cfg.rellis_every, cfg.overwrite, sequence=cfg.rellis_sequence
+    )
     stats = RecordStats()
     start = time.perf_counter()
     writer = BagWriter(cfg.out, cfg.bag.fmt, overwrite=cfg.overwrite, compress=cfg.bag.compress)
@@ -83,7 +87,6 @@ def record(cfg: RecordConfig, progress: Callable[[RecordStats], None] | None = N
         bag = SimBag(writer, cfg.bag.compressed_rgb)
         T_bc = sim.rig.T_base_camera if sim.rig is not None else None
         bag.world(sim.metadata(), T_bc, sim.stamp_ns)
-        exporter = RellisExporter.maybe(cfg.rellis_out, cfg.rellis_every, cfg.overwrite)
         t_cam = time.perf_counter()
         for sample in sim.run(cfg.duration):
             t0 = time.perf_counter()

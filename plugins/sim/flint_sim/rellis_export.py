@@ -16,7 +16,11 @@ from flint_sim.simulation import CameraSample
 
 
 class RellisExporter:
-    """Writes every ``every``-th camera sample into ``<root>/<sequence>`` of a RELLIS-3D tree."""
+    """Writes every ``every``-th camera sample into ``<root>/<sequence>`` of a RELLIS-3D tree.
+
+    Several recordings share one tree by exporting to different sequences; re-exporting a
+    sequence with ``overwrite`` replaces its frames and its ``test.lst`` entries.
+    """
 
     def __init__(
         self, root: str | Path, every: int = 1, *, sequence: str = "00000", overwrite: bool = False
@@ -29,9 +33,15 @@ class RellisExporter:
         self.written = 0
 
     @classmethod
-    def maybe(cls, root: str | None, every: int, overwrite: bool) -> RellisExporter | None:
-        """An exporter when ``root`` is set, else None."""
-        return None if not root else cls(root, every, overwrite=overwrite)
+    def maybe(
+        cls, root: str | None, every: int, overwrite: bool, *, sequence: str = "00000"
+    ) -> RellisExporter | None:
+        """An exporter when ``root`` is set, else None.
+
+        Raises ConfigError, before anything is written, for a bad ``every`` or ``sequence`` and
+        for a sequence that already holds data without ``overwrite``.
+        """
+        return None if not root else cls(root, every, sequence=sequence, overwrite=overwrite)
 
     def offer(self, sample: CameraSample, camera: CameraModel) -> None:
         """Export the sample if it is one of the kept ones."""

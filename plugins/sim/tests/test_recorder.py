@@ -83,9 +83,14 @@ def test_camera_info_and_static_tf_are_the_rendering_camera(recorded, world_fact
     cfg, _, msgs = recorded
     model = camera_info_to_model(msgs["/camera/camera_info"][0][1])
     np.testing.assert_array_equal(model.K, intrinsics(cfg.camera).K)
-    ((_, edge),) = tf_message_transforms(msgs["/tf_static"][0][1])
-    assert (edge.parent_frame, edge.child_frame) == ("base_link", "camera_optical_frame")
+    edges = {e.child_frame: e for _, e in tf_message_transforms(msgs["/tf_static"][0][1])}
+    assert set(edges) == {"camera_optical_frame", "base_footprint"}
+    edge = edges["camera_optical_frame"]
+    assert edge.parent_frame == "base_link"
     np.testing.assert_allclose(edge.matrix, mount(cfg.camera, BASE_HEIGHT_M), atol=1e-12)
+    footprint = edges["base_footprint"]
+    assert footprint.parent_frame == "base_link"
+    np.testing.assert_allclose(footprint.matrix[:3, 3], [0, 0, -BASE_HEIGHT_M], atol=1e-12)
 
 
 def test_label_images_have_the_documented_encodings(recorded) -> None:
