@@ -13,6 +13,7 @@ import numpy as np
 
 from flint.core.types import CameraModel
 from flint_sim.config import CameraConfig
+from flint_sim.noise import draw
 
 #: Optical frame (x right, y down, z forward) to OpenGL camera frame (x right, y up, z back).
 OPTICAL_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -23,20 +24,40 @@ def intrinsics(cfg: CameraConfig) -> CameraModel:
     return CameraModel.from_fov(cfg.width, cfg.height, cfg.hfov_deg)
 
 
-def mount(cfg: CameraConfig, base_height_m: float) -> np.ndarray:
+def mount(
+    cfg: CameraConfig,
+    base_height_m: float,
+    height_m: float | None = None,
+    pitch_deg: float | None = None,
+) -> np.ndarray:
     """T_base_camera: optical frame pitched down ``pitch_deg``, ``height_m`` above the ground.
 
-    ``base_height_m`` is the height of base_link above flat ground when the robot rests on it.
+    ``base_height_m`` is the height of base_link above flat ground when the robot rests on it;
+    ``height_m`` / ``pitch_deg`` override the config's (a log's drawn mounting, see
+    :func:`draw_mounting`).
     """
-    pitch = np.radians(cfg.pitch_deg)
+    height = cfg.height_m if height_m is None else height_m
+    pitch = np.radians(cfg.pitch_deg if pitch_deg is None else pitch_deg)
     # optical axes expressed in base_link (x forward, y left, z up), then pitched down about y
     R_level = np.array([[0.0, 0, 1], [-1, 0, 0], [0, -1, 0]])
     c, s = np.cos(pitch), np.sin(pitch)
     R_pitch = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
     T = np.eye(4)
     T[:3, :3] = R_pitch @ R_level
-    T[:3, 3] = [cfg.x_m, 0.0, cfg.height_m - base_height_m]
+    T[:3, 3] = [cfg.x_m, 0.0, height - base_height_m]
     return T
+
+
+def draw_mounting(cfg: CameraConfig, rng: np.random.Generator) -> tuple[float, float]:
+    """(height_m, pitch_deg) of one log: drawn from the config's ranges, exact where empty.
+
+    Logs differ in mounting as real robots do, so the image row of a given ground distance
+    (the horizon, the trail's vanishing point) is not a fixed cue for traversability.
+    """
+    h, p = cfg.height_range_m, cfg.pitch_range_deg
+    height = draw(rng, h, "camera.height_range_m") if h else cfg.height_m
+    pitch = draw(rng, p, "camera.pitch_range_deg") if p else cfg.pitch_deg
+    return height, pitch
 
 
 #: pybullet's tiny renderer samples image pixel (u, v) at window coordinate (u, H - 1 - v), not

@@ -12,13 +12,14 @@ import os
 import sys
 import tempfile
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pybullet as p
 
+from flint_sim.appearance import jitter_objects
 from flint_sim.config import WorldConfig
 from flint_sim.obstacles import Obstacle, Part, place_obstacles
 from flint_sim.ontology import C
@@ -154,25 +155,37 @@ def _part_body(
 
 
 def build_scene(layout: Layout, cfg: WorldConfig, rng: np.random.Generator) -> Scene:
-    """Connect a pybullet client and build the layout's terrain and obstacles in it."""
+    """Connect a pybullet client and build the layout's terrain and obstacles in it.
+
+    Appearance (texture painting, this world's obstacle colours) draws from a child stream of
+    ``rng``, so restyling the textures never moves an obstacle.
+    """
+    (paint_rng,) = rng.spawn(1)
     with quiet_stdout():
         client = int(p.connect(p.DIRECT))
     p.setGravity(0, 0, -9.81, physicsClientId=client)
     with tempfile.TemporaryDirectory(prefix="flint_sim_") as tmp:
-        colour = paint_terrain(layout, cfg, rng)
+        colour = paint_terrain(layout, cfg, paint_rng)
         ground_tex = _load_texture(client, terrain_texture_image(colour), Path(tmp), "terrain")
         textures = {
-            k: _load_texture(client, object_texture(k, rng), Path(tmp), k) for k in TEXTURE_KINDS
+            k: _load_texture(client, object_texture(k, paint_rng), Path(tmp), k)
+            for k in TEXTURE_KINDS
         }
+    styled = replace(cfg, objects=jitter_objects(cfg.objects, paint_rng))
     scene = Scene(
-        client, layout, _terrain(client, layout, ground_tex), place_obstacles(layout, cfg, rng)
+        client, layout, _terrain(client, layout, ground_tex), place_obstacles(layout, styled, rng)
     )
     scene.ground_rgb = colour
     scene.register(scene.terrain, C.VOID, 0)
     for instance, obstacle in enumerate(scene.obstacles, start=1):
-        z = float(layout.height_at(obstacle.xy)) - (0.3 if obstacle.cls == C.TREE else 0.05)
+        z = obstacle_base_z(layout, obstacle)
         for part in obstacle.parts:
             body = _part_body(client, obstacle, part, textures, z)
             scene.register(body, obstacle.cls, instance)
             scene.obstacle_bodies.append(body)
     return scene
+
+
+def obstacle_base_z(layout: Layout, obstacle: Obstacle) -> float:
+    """Height of an obstacle body's origin: sunk a little into the ground (trees deeper)."""
+    return float(layout.height_at(obstacle.xy)) - (0.3 if obstacle.cls == C.TREE else 0.05)

@@ -7,8 +7,16 @@ import pybullet as p
 import pytest
 
 from flint.core.types import CameraModel
-from flint_sim.camera import OPTICAL_TO_GL, intrinsics, mount, projection_matrix, view_matrix
+from flint_sim.camera import (
+    OPTICAL_TO_GL,
+    draw_mounting,
+    intrinsics,
+    mount,
+    projection_matrix,
+    view_matrix,
+)
 from flint_sim.config import CameraConfig
+from flint_sim.render import camera_streams, log_mounting
 from flint_sim.robot import BASE_HEIGHT_M
 from flint_sim.scene import quiet_stdout
 from flint_sim.simulation import Simulation
@@ -81,12 +89,73 @@ def test_rendered_marker_lands_where_K_projects_it(
     np.testing.assert_allclose([u.mean(), v.mean()], expected, atol=0.1)
 
 
-def test_camera_is_mounted_as_specified(world) -> None:
-    cfg = CameraConfig(width=64, height=34)
+@pytest.mark.parametrize("ranges", [True, False])
+def test_camera_is_mounted_as_drawn_and_recorded(world, ranges: bool) -> None:
+    """The drawn height and pitch are where the camera really is, and what T_base_camera says;
+    with empty ranges the config's height_m and pitch_deg exactly."""
+    extra = {} if ranges else {"height_range_m": [], "pitch_range_deg": []}
+    cfg = CameraConfig(width=64, height=34, **extra)
     with Simulation(world, 0, camera=cfg) as sim:
-        T_wc = sim.robot.T_world_base() @ sim.rig.T_base_camera
+        rig = sim.rig
+        T_wc = sim.robot.T_world_base() @ rig.T_base_camera
         ground = float(sim.layout.height_at(T_wc[:2, 3]))
-        assert T_wc[2, 3] - ground == pytest.approx(cfg.height_m, abs=0.05)
+        assert T_wc[2, 3] - ground == pytest.approx(rig.height_m, abs=0.05)
         pitch = np.degrees(np.arcsin(-T_wc[2, 2]))
-        assert pitch == pytest.approx(cfg.pitch_deg, abs=3.0)
-        np.testing.assert_allclose(sim.rig.T_base_camera, mount(cfg, BASE_HEIGHT_M))
+        assert pitch == pytest.approx(rig.pitch_deg, abs=3.0)
+        np.testing.assert_allclose(
+            rig.T_base_camera, mount(cfg, BASE_HEIGHT_M, rig.height_m, rig.pitch_deg)
+        )
+        assert np.degrees(np.arcsin(-rig.T_base_camera[2, 2])) == pytest.approx(rig.pitch_deg)
+        assert rig.T_base_camera[2, 3] + BASE_HEIGHT_M == pytest.approx(rig.height_m)
+        if not ranges:
+            assert (rig.height_m, rig.pitch_deg) == (cfg.height_m, cfg.pitch_deg)
+
+
+def test_mounting_draws_land_in_range_and_differ_between_seeds(world) -> None:
+    cfg = CameraConfig(width=32, height=17, height_range_m=[0.6, 1.1], pitch_range_deg=[8, 22])
+    drawn = set()
+    for seed in range(6):
+        h, pitch = draw_mounting(cfg, camera_streams(np.random.SeedSequence(seed))[0])
+        assert 0.6 <= h <= 1.1 and 8 <= pitch <= 22
+        drawn.add((round(h, 6), round(pitch, 6)))
+    assert len(drawn) == 6
+    a = draw_mounting(cfg, camera_streams(np.random.SeedSequence(3))[0])
+    assert a == draw_mounting(cfg, camera_streams(np.random.SeedSequence(3))[0])
+
+
+def test_a_reversed_mounting_range_is_a_config_error() -> None:
+    from flint.core.errors import ConfigError
+
+    cfg = CameraConfig(height_range_m=[1.0, 0.5])
+    with pytest.raises(ConfigError, match="height_range_m"):
+        draw_mounting(cfg, np.random.default_rng(0))
+
+
+def test_recorded_static_tf_is_the_drawn_mounting(tmp_path, world) -> None:
+    """The bag's base_link -> camera transform is this log's drawn height and pitch."""
+    from rosbags.highlevel import AnyReader
+
+    from flint.io.ros_convert import tf_message_transforms
+    from flint.io.rosbag2_writer import ros2_typestore
+    from flint_sim.config import RecordConfig
+    from flint_sim.recorder import record
+    from flint_sim.simulation import world_seed
+
+    cfg = RecordConfig(
+        out=str(tmp_path / "bag"),
+        seed=6,
+        duration=0.2,
+        world=world,
+        camera=CameraConfig(width=48, height=26),
+    )
+    record(cfg)
+    with AnyReader([tmp_path / "bag"], default_typestore=ros2_typestore()) as reader:
+        conns = [c for c in reader.connections if c.topic == "/tf_static"]
+        _, _, raw = next(iter(reader.messages(connections=conns)))
+        msg = reader.deserialize(raw, conns[0].msgtype)
+    edge = {e.child_frame: e for _, e in tf_message_transforms(msg)}["camera_optical_frame"]
+    height, pitch = log_mounting(cfg.camera, world_seed(cfg.seed, world.name))
+    assert (height, pitch) != (cfg.camera.height_m, cfg.camera.pitch_deg)
+    np.testing.assert_allclose(
+        edge.matrix, mount(cfg.camera, BASE_HEIGHT_M, height, pitch), atol=1e-12
+    )
