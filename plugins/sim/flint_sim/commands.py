@@ -6,9 +6,12 @@ hand it to the recorder or the preview; heavy imports (pybullet) happen only whe
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any, ClassVar
 
 from flint.core.command import Command
+from flint_sim.audit import AuditConfig
 from flint_sim.config import PreviewConfig, RecordConfig, to_dataclass
 
 
@@ -50,4 +53,28 @@ class SimPreview(Command):
         config = to_dataclass(PreviewConfig, cfg, "sim preview")
         path = write_preview(config)
         print(f"wrote {path}")
+        return 0
+
+
+class SimAudit(Command):
+    """What simulated logs teach: corridor materials, hazards in view, difficulty baselines."""
+
+    name: ClassVar[str] = "sim audit"
+    help: ClassVar[str] = (
+        "audit logs: flint sim audit logs=[runs/forest_1,runs/meadow_1,runs/arid_1] out=audit.json"
+    )
+    config_name: ClassVar[str | None] = "sim_audit"
+    options: ClassVar[type | None] = AuditConfig
+
+    def run(self, cfg: Any) -> int:
+        from flint_sim.audit import format_report, run_audit
+
+        config = to_dataclass(AuditConfig, cfg, "sim audit")
+        report = run_audit(config)
+        print(format_report(report))
+        if config.out:
+            out = Path(config.out)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps(report, indent=2))
+            print(f"report: {out}")
         return 0

@@ -30,6 +30,32 @@ class MaterialStyle:
     """RGB offset blended in by a second noise field, so patches differ in hue, not only in value."""
     streaks: float = 0.0
     """Amplitude of elongated streaks (grass blades bending in one direction)."""
+    world_hsv_jitter: list[float] = field(default_factory=lambda: [10.0, 0.2, 0.15])
+    """Per-world draw of this material's colour around ``rgb``: hue (± degrees), saturation and
+    value (± relative), so one biome's mud is not one colour in every seed."""
+    looks: int = 3
+    """Distinct looks of the material within one world (colour, detail photo, detail scale),
+    assigned per ground region and per patch, so colour alone does not name the class."""
+    look_hsv_jitter: list[float] = field(default_factory=lambda: [6.0, 0.18, 0.18])
+    """Hue (± degrees), saturation and value (± relative) of each look around the world colour."""
+    lookalikes: list[str] = field(default_factory=list)
+    """Other materials whose colour a look may borrow (mud that looks like trail dirt)."""
+    lookalike_prob: float = 0.3
+    """Chance that a look borrows (60-90 %) the colour of one of ``lookalikes``."""
+    detail: list[str] = field(default_factory=lambda: ["noise", "gravel"])
+    """Luminance detail sources a look draws one of: the scikit-image photos ``grass``,
+    ``gravel``, ``brick``, or ``noise`` (procedural speckle only)."""
+    detail_strength: float = 0.22
+    """Relative luminance amplitude of the detail photo (it multiplies the painted colour)."""
+    detail_scale: list[float] = field(default_factory=lambda: [0.5, 1.2])
+    """Range of the detail photo's scale (photo pixels per texel) drawn per look."""
+    look_patch_m: float = 8.0
+    """Size of the noise patches that split large regions of the material between looks."""
+    reflect: float = 0.0
+    """Sky reflection (Fresnel-weighted by view angle, applied in the camera): water mirrors
+    the sky, wet mud a little (0: none, 1: a perfect mirror at grazing angles)."""
+    sheen: float = 0.0
+    """Strength of the sun glint where the mirrored view ray meets the sun (wet mud)."""
 
 
 def _palette() -> dict[str, MaterialStyle]:
@@ -41,6 +67,9 @@ def _palette() -> dict[str, MaterialStyle]:
         "mud": MaterialStyle([74, 56, 38], 0.10, 0.05, [-10, -8, -5]),
         "water": MaterialStyle([70, 92, 104], 0.06, 0.03, [10, 20, 30]),
         "tall_grass": MaterialStyle([138, 146, 70], 0.16, 0.22, [30, 20, -15], 0.35),
+        "leaf_litter": MaterialStyle([70, 50, 32], 0.14, 0.28, [24, 10, -6], 0.05),
+        "sparse_grass": MaterialStyle([118, 140, 64], 0.14, 0.20, [26, 18, -10], 0.25),
+        "rubble": MaterialStyle([140, 134, 122], 0.08, 0.36, [10, 6, 0]),
     }
 
 
@@ -56,6 +85,9 @@ class ObjectPalette:
     log: list[int] = field(default_factory=lambda: [104, 80, 58])
     jitter: float = 0.15
     """Relative per-object colour variation."""
+    world_hsv_jitter: list[float] = field(default_factory=lambda: [8.0, 0.15, 0.15])
+    """Per-world draw of every obstacle colour around this palette: hue (± degrees),
+    saturation and value (± relative), so a biome's foliage differs from seed to seed."""
 
 
 @dataclass
@@ -80,6 +112,11 @@ class TrailConfig:
     """Material of the verge."""
     edge_noise_m: float = 0.15
     """Amplitude of the ragged trail edge."""
+    half_width_range_m: list[float] = field(default_factory=lambda: [0.75, 1.6])
+    """Per-log range the trail's half width is drawn from (narrow single tracks to wide
+    trails); empty = always ``half_width_m``."""
+    wobble_range: list[float] = field(default_factory=lambda: [0.1, 0.35])
+    """Per-log range of ``wobble`` (gentle to tight bends); empty = always ``wobble``."""
 
 
 @dataclass
@@ -108,6 +145,13 @@ class WorldConfig:
     """Water patches beside the trail."""
     mud_patches: int = 10
     """Mud patches beside the trail."""
+    rubble_patches: int = 4
+    """Rubble patches (non-traversable, gravel-like) beside the trail."""
+    edge_hazards: float = 0.35
+    """Share of the water, mud and rubble patches placed at the trail's edge (eating into the
+    verge and the trail's side, the centre line kept drivable) instead of beyond the verge."""
+    relief_range_m: list[float] = field(default_factory=lambda: [0.5, 1.0])
+    """Per-log range of the terrain's ``relief_m`` (flat to hilly); empty = ``relief_m``."""
     patch_radius_m: list[float] = field(default_factory=lambda: [0.8, 2.5])
     """Radius range of water and mud patches."""
     trees: int = 200
@@ -147,8 +191,43 @@ class CameraConfig:
     rate_hz: float = 10.0
     near_m: float = 0.1
     far_m: float = 150.0
-    shadows: bool = False
-    """Tiny-renderer shadow maps: more realistic, about twice the render time."""
+    height_range_m: list[float] = field(default_factory=lambda: [0.7, 0.95])
+    """Per-log camera height drawn from [low, high] (recorded in ``T_base_camera``); empty:
+    exactly ``height_m``. Varies the image row where a given distance appears."""
+    pitch_range_deg: list[float] = field(default_factory=lambda: [11.0, 19.0])
+    """Per-log downward pitch drawn from [low, high]; empty: exactly ``pitch_deg``."""
+    shadows: bool = True
+    """Cast shadows of obstacles and of the robot on the ground, from the world's sun (the
+    simulator's own shadow map: pybullet's tiny-renderer shadow pass is never used, see
+    ``flint_sim.shadows``)."""
+    shadow_strength: float = 1.0
+    """Share of the direct sunlight a shadow removes (1: exactly what the renderer's diffuse
+    term added, so shadows weaken when clouds dim the sun)."""
+    wet_reflections: bool = True
+    """Water mirrors the sky and mud glints (strengths: ``MaterialStyle.reflect``, ``sheen``)."""
+    texture_filter: float = 0.5
+    """Blend weight of blurred copies where the renderer's nearest texel sampling shows: far
+    pixels (texels smaller than a pixel alias) and near ground (texels several pixels wide
+    show as blocks); 0: the renderer's samples as they are."""
+    photometrics: bool = True
+    """Apply the camera's exposure, white balance, motion blur and noise below; false: the
+    rendered colours exactly (ground truth is never touched either way)."""
+    exposure_ev: list[float] = field(default_factory=lambda: [-0.6, 0.3])
+    """Per-log exposure level drawn from [low, high] stops (bright biomes clip above ~+0.4)."""
+    exposure_drift_ev: float = 0.2
+    """Amplitude (stops) of the slow exposure drift within a log (auto-exposure hunting)."""
+    white_balance: float = 0.08
+    """Per-log red and blue gains drawn within ± this relative range (green fixed)."""
+    white_balance_drift: float = 0.02
+    """Amplitude of the slow drift of the red and blue gains within a log."""
+    shot_noise: float = 0.12
+    """Shot noise: variance in DN² per DN of signal (photon noise grows with brightness)."""
+    read_noise: float = 1.5
+    """Read noise standard deviation in DN, added to every pixel."""
+    shutter_s: float = 0.015
+    """Exposure time for motion blur along the image flow; 0: no motion blur."""
+    motion_blur_min_speed_mps: float = 0.5
+    """Below this speed (and yaw rate times 1 m) frames are not motion blurred."""
 
 
 @dataclass
@@ -178,6 +257,16 @@ class DriverConfig:
     """Duration range of a stop."""
     margin_m: float = 0.25
     """Clearance kept between the robot's footprint and the trail edge."""
+    detours_per_minute: float = 3.0
+    """Mean rate of detours off the trail (0 = never leave it): a planned drive over
+    traversable off-trail ground (verge, gravel, grass, leaf litter) that rejoins the trail."""
+    detour_length_m: list[float] = field(default_factory=lambda: [12.0, 35.0])
+    """Range of the trail distance a detour spans (start to rejoin point)."""
+    detour_offset_m: list[float] = field(default_factory=lambda: [2.5, 10.0])
+    """Range of how far to the side of the trail a detour's middle waypoint lies."""
+    clearance_m: float = 0.5
+    """Clearance the detour planner keeps between the footprint and anything non-traversable
+    (hazard ground, obstacles)."""
 
 
 @dataclass

@@ -1,19 +1,25 @@
-"""A scripted driver that follows the trail like a cautious human: wandering line, varying
-speed, occasional stops, and a guard that never lets the footprint leave drivable ground.
+"""A scripted driver that collects data like a person would: mostly on the trail, with
+detours over drivable ground beside it, varying speed, occasional stops, and a guard that never
+lets the footprint leave drivable ground.
 
-It steers by pure pursuit towards a point ahead on the centre line shifted by a slowly wandering
-lateral offset. The offset is bounded so the chassis stays on the trail surface with a margin;
-before each command a short rollout of the footprint is checked against the material map and
-the driver falls back to the centre line if any sample would land on non-traversable ground.
+On the trail it steers by pure pursuit towards a point ahead on the centre line shifted by a
+slowly wandering lateral offset, bounded so the chassis stays on the trail surface. Every so
+often (``detours_per_minute``) it leaves: a minimum-cost path (:mod:`flint_sim.detour`) from where
+it is, through a waypoint several metres to the side, back to the trail further on, over
+traversable ground only (verge, grass, gravel, leaf litter) and clear of obstacles. Before each
+command a short rollout of the footprint is checked against the material map; on the trail the
+driver falls back to the centre line, on a detour it heads back to the trail.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from flint_sim.config import DriverConfig
+from flint_sim.detour import DetourPlanner
 from flint_sim.noise import draw
 from flint_sim.ontology import TRAVERSABLE, lut
 from flint_sim.robot import FOOTPRINT_M
@@ -22,6 +28,21 @@ from flint_sim.terrain import TRAIL_SPACING_M, Layout
 MAX_ACCEL = 0.8
 MAX_OMEGA = 1.0
 MAX_LATERAL_ACCEL = 0.6
+DETOUR_SPEED_MPS = 1.2
+REJOIN_AHEAD_M = (4.0, 8.0, 12.0, 2.0, 16.0)
+"""Trail points (metres ahead of the nearest) tried in turn as the goal of a way back."""
+MAX_DEVIATION_M = 0.35
+GUARD_S = 0.8
+"""How far ahead the footprint guard checks each command."""
+GUARD_MARGIN_M = 0.12
+"""The guard's footprint is this much larger on every side (the robot's momentum)."""
+STANDING_TICKS = 10
+"""After this many ticks standing, the detour is given up and the guard drops its margin."""
+HEADING_GAIN = 2.0
+"""Yaw rate per radian of heading error towards the detour path's look-ahead point."""
+"""Furthest the driver lets itself drift from a detour path before planning anew."""
+DETOUR_RUNUP_M = 2.5
+"""A detour leaves from the trail this far ahead, so it starts in the robot's heading."""
 _TRAVERSABLE = lut("traversable") == TRAVERSABLE
 
 
@@ -37,9 +58,9 @@ def _yaw(T: np.ndarray) -> float:
     return float(np.arctan2(T[1, 0], T[0, 0]))
 
 
-def footprint_points(xy: np.ndarray, yaw: float, n: int = 4) -> np.ndarray:
-    """(n*n, 2) samples over the chassis footprint at pose (xy, yaw)."""
-    length, width = FOOTPRINT_M
+def footprint_points(xy: np.ndarray, yaw: float, n: int = 4, margin_m: float = 0.0) -> np.ndarray:
+    """(n*n, 2) samples over the chassis footprint at pose (xy, yaw), grown by ``margin_m``."""
+    length, width = FOOTPRINT_M[0] + 2 * margin_m, FOOTPRINT_M[1] + 2 * margin_m
     gx, gy = np.meshgrid(
         np.linspace(-length / 2, length / 2, n), np.linspace(-width / 2, width / 2, n)
     )
@@ -56,10 +77,34 @@ class Demonstrator:
     """Trail follower; call :meth:`command` at the control rate with the current base pose."""
 
     def __init__(
-        self, layout: Layout, cfg: DriverConfig, rng: np.random.Generator, dt: float
+        self,
+        layout: Layout,
+        cfg: DriverConfig,
+        rng: np.random.Generator,
+        dt: float,
+        obstacles: Sequence[tuple[np.ndarray, float]] = (),
     ) -> None:
         self.layout, self.cfg, self.rng, self.dt = layout, cfg, rng, dt
         self.trail = layout.trail
+        self.planner = DetourPlanner(
+            layout, obstacles, 0.5 * float(np.hypot(*FOOTPRINT_M)), cfg.clearance_m
+        )
+        self.rescue = DetourPlanner(layout, obstacles, 0.5 * float(np.hypot(*FOOTPRINT_M)), 0.0)
+        """Tighter grid (no clearance) to get back when the detour grid has no way."""
+        self.path: np.ndarray | None = None
+        """The detour being driven ((N, 2) world points), None on the trail."""
+        self.path_index = 0
+        self.next_detour = self._draw_detour_wait()
+        self.detours = 0
+        """Detours started so far."""
+        self.rejoins = 0
+        """Times the driver left a detour's plan and planned its way back."""
+        self.held = 0
+        """Control ticks spent standing off the trail because no way back was found."""
+        self.guarded = 0
+        """Commands the footprint guard replaced (slower, turning on the spot, standing)."""
+        self.standing = 0
+        """Consecutive ticks the guard has made the robot stand."""
         self.index: int | None = None
         self.offset = 0.0
         self.steer_noise = 0.0
@@ -69,6 +114,69 @@ class Demonstrator:
         self.next_stop = self._draw_stop_wait()
         self.stop_until = -1.0
         self.t = 0.0
+
+    def _draw_detour_wait(self) -> float:
+        rate = self.cfg.detours_per_minute / 60.0
+        return float(self.rng.exponential(1 / rate)) if rate > 0 else np.inf
+
+    def _start_detour(self, xy: np.ndarray, i: int) -> None:
+        """Plan a detour from ``xy`` (nearest trail point ``i``): through the first drivable
+        waypoint to the side, in a random order of sides and distances; none if all are blocked."""
+        self.next_detour = self.t + self._draw_detour_wait()
+        n = len(self.trail.points)
+        length = draw(self.rng, self.cfg.detour_length_m)
+        j = (i + round(length / TRAIL_SPACING_M)) % n
+        lo, hi = self.cfg.detour_offset_m
+        candidates = [
+            (frac, side, off)
+            for frac in (0.5, 0.35, 0.65)
+            for side in (-1.0, 1.0)
+            for off in np.linspace(lo, hi, 6)
+        ]
+        for k in self.rng.permutation(len(candidates)):
+            frac, side, off = candidates[k]
+            mid = (i + round(frac * length / TRAIL_SPACING_M)) % n
+            tangent = self.trail.tangent(mid)
+            normal = np.array([-tangent[1], tangent[0]])
+            via = self.trail.points[mid] + side * (self.trail.half_width[mid] + off) * normal
+            if not self.planner.free(via):
+                continue
+            anchor = self.trail.points[(i + round(DETOUR_RUNUP_M / TRAIL_SPACING_M)) % n]
+            path = self.planner.plan([xy, anchor, via, self.trail.points[j]])
+            if path is not None and len(path) > 4:
+                self.path, self.path_index = path, 0
+                self.detours += 1
+                return
+
+    def _rejoin(self, xy: np.ndarray, i: int) -> None:
+        """Off the plan: a new path to the trail a few metres ahead, on the tighter grid if the
+        detour grid has none (the trail-following pursuit would cut across anything)."""
+        self.rejoins += 1
+        self.path_index = 0
+        n = len(self.trail.points)
+        for planner in (self.planner, self.rescue):
+            for ahead_m in REJOIN_AHEAD_M:
+                goal = self.trail.points[(i + round(ahead_m / TRAIL_SPACING_M)) % n]
+                self.path = planner.plan([xy, goal])
+                if self.path is not None:
+                    return
+
+    def _path_step(self, xy: np.ndarray, yaw: float, v: float) -> float | None:
+        """Yaw rate towards the detour path ahead; None (and the detour over) at its end."""
+        assert self.path is not None
+        window = self.path[self.path_index : self.path_index + 40]
+        self.path_index += int(np.argmin(np.sum((window - xy) ** 2, axis=1)))
+        lookahead = round(max(0.8, 0.5 + 0.6 * v) / TRAIL_SPACING_M)  # tight: bends are close
+        if self.path_index + 2 >= len(self.path):
+            self.path = None
+            self.v = min(self.v, 0.6)  # back on the trail: settle onto it before speeding up
+            return None
+        goal = self.path[min(self.path_index + lookahead, len(self.path) - 1)]
+        d = goal - xy
+        error = float(np.angle(np.exp(1j * (np.arctan2(d[1], d[0]) - yaw))))
+        # a skid-steer turns on the spot: slow down for a sharp turn instead of circling wide
+        self.v = min(self.v, max(0.1, DETOUR_SPEED_MPS * float(np.cos(min(abs(error), 1.45)))))
+        return HEADING_GAIN * error
 
     def _draw_stop_wait(self) -> float:
         rate = self.cfg.stops_per_minute / 60.0
@@ -115,10 +223,7 @@ class Demonstrator:
         j = (i + round(lookahead / TRAIL_SPACING_M)) % len(self.trail.points)
         tangent = self.trail.tangent(j)
         goal = self.trail.points[j] + offset * np.array([-tangent[1], tangent[0]])
-        d = goal - xy
-        local_y = -np.sin(yaw) * d[0] + np.cos(yaw) * d[1]
-        dist2 = max(float(d @ d), 1e-6)
-        return 2.0 * max(v, 0.3) * local_y / dist2
+        return _pursuit(xy, yaw, goal, v)
 
     def _safe(self, xy: np.ndarray, yaw: float, v: float, omega: float) -> bool:
         """Roll the unicycle 1.5 s ahead and check the footprint on the material map."""
@@ -132,17 +237,102 @@ class Demonstrator:
     def command(self, T_world_base: np.ndarray) -> Command:
         """The next command for the base pose; advances the driver's clock by ``dt``."""
         xy, yaw = T_world_base[:2, 3], _yaw(T_world_base)
-        i = self.trail.nearest(xy, self.index)
+        i = self.trail.nearest(xy, self.index, window=80 if self.path is None else 400)
         self.index = i
         self._update_noise(i)
         target = self._target_speed(i)
+        if self.path is not None:  # off the trail: slower, its bends are not the trail's
+            target = min(target, DETOUR_SPEED_MPS)
         step = MAX_ACCEL * self.dt
         self.v = float(np.clip(target, self.v - step, self.v + step))
+        if self.path is None and self.t >= self.next_detour and self.v > 0.2:
+            self._start_detour(xy, i)
+        omega = float(np.clip(self._steer(xy, yaw, i), -MAX_OMEGA, MAX_OMEGA))
+        self.t += self.dt
+        if self.v < 0.05:
+            return Command(0.0, 0.0)
+        return self._guarded(xy, yaw, Command(self.v, omega))
+
+    def _guarded(self, xy: np.ndarray, yaw: float, cmd: Command) -> Command:
+        """The last line of the guarantee: the first of the command, a slower one, a turn on
+        the spot either way or standing still whose footprint stays on traversable ground over
+        the next ``GUARD_S`` (counted in ``guarded`` when it is not the command itself)."""
+        options = [cmd, Command(cmd.v * 0.5, cmd.omega), Command(0.0, cmd.omega)]
+        options += [Command(0.0, -cmd.omega), Command(0.0, 0.0)]
+        margin = GUARD_MARGIN_M if self.standing < STANDING_TICKS else 0.0
+        for k, option in enumerate(options):
+            if k == len(options) - 1 or self._footprint_clear(xy, yaw, option, margin):
+                self.guarded += k > 0
+                self.standing = self.standing + 1 if k == len(options) - 1 else 0
+                if k > 0:
+                    self.v = option.v
+                return option
+        return options[-1]
+
+    def _footprint_clear(
+        self, xy: np.ndarray, yaw: float, cmd: Command, margin_m: float = GUARD_MARGIN_M
+    ) -> bool:
+        steps = 4
+        dt = GUARD_S / steps
+        for _ in range(steps):
+            yaw += cmd.omega * dt
+            xy = xy + cmd.v * dt * np.array([np.cos(yaw), np.sin(yaw)])
+            if not on_traversable(self.layout, footprint_points(xy, yaw, 6, margin_m)):
+                return False
+        return True
+
+    def _steer(self, xy: np.ndarray, yaw: float, i: int) -> float:
+        """Yaw rate: along the detour if one is being driven, else along the trail.
+
+        A detour path keeps the footprint clear of hazards and obstacles by construction
+        (with ``clearance_m``); the driver stays within ``MAX_DEVIATION_M`` of it, planning a new
+        way back to the trail when it drifts further. Off the trail without a way back it
+        stands still (``held``) and plans again; it never cuts across to the trail."""
+        if self.standing >= STANDING_TICKS and self.path is not None:
+            self.path = None  # the guard keeps stopping this detour: give it up
+            self.offset = 0.0
+        if self.path is None and self._off_trail(xy):
+            self._rejoin(xy, i)
+            if self.path is None:
+                return self._hold()
+        if self.path is not None:
+            if self._deviation(xy) > MAX_DEVIATION_M:
+                self._rejoin(xy, i)
+            omega = self._path_step(xy, yaw, self.v) if self.path is not None else None
+            if omega is not None:
+                self.held = 0
+                return omega
+            if self._off_trail(xy):
+                return self._hold()
         omega = self._pursue(xy, yaw, i, self.offset, self.v) + self.steer_noise
         if not self._safe(xy, yaw, self.v, omega):
             self.offset *= 0.5
             omega = self._pursue(xy, yaw, i, 0.0, self.v)
-        self.t += self.dt
-        if self.v < 0.05:
-            return Command(0.0, 0.0)
-        return Command(self.v, float(np.clip(omega, -MAX_OMEGA, MAX_OMEGA)))
+            if not self._safe(xy, yaw, self.v, omega):  # even the centre line: slow right down
+                self.v = min(self.v, 0.3)
+        return omega
+
+    def _deviation(self, xy: np.ndarray) -> float:
+        """Distance from the robot to the detour path near where it is on it."""
+        assert self.path is not None
+        near = self.path[self.path_index : self.path_index + 12]
+        return float(np.sqrt(np.min(np.sum((near - xy) ** 2, axis=1))))
+
+    def _hold(self) -> float:
+        """Stand still this tick (no clear way ahead); counted in ``held``."""
+        self.held += 1
+        self.v = 0.0
+        return 0.0
+
+    def _off_trail(self, xy: np.ndarray) -> bool:
+        """Beyond the trail surface (plus a metre): the trail pursuit must not start from here."""
+        iy, ix = self.layout.texel_index(xy)
+        return bool(self.layout.trail_distance[iy, ix] > self.trail.half_width.max() + 1.0)
+
+
+def _pursuit(xy: np.ndarray, yaw: float, goal: np.ndarray, v: float) -> float:
+    """Pure-pursuit yaw rate towards ``goal`` from pose (xy, yaw) at speed ``v``."""
+    d = goal - xy
+    local_y = -np.sin(yaw) * d[0] + np.cos(yaw) * d[1]
+    dist2 = max(float(d @ d), 1e-6)
+    return 2.0 * max(v, 0.3) * local_y / dist2

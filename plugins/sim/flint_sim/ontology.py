@@ -35,6 +35,9 @@ class C(IntEnum):
     LOG = 11
     SKY = 12
     EGO = 13
+    LEAF_LITTER = 14
+    SPARSE_GRASS = 15
+    RUBBLE = 16
 
 
 @dataclass(frozen=True)
@@ -72,11 +75,28 @@ CLASSES: tuple[SimClass, ...] = (
     SimClass(C.LOG, "log", NOT_TRAVERSABLE, _R["log"], (110, 50, 20)),
     SimClass(C.SKY, "sky", IGNORE, _R["sky"], (130, 190, 255)),
     SimClass(C.EGO, "ego", IGNORE, _R["void"], (255, 0, 255)),
+    # Dark fallen leaves over firm ground: drivable, though it looks like mud.
+    SimClass(C.LEAF_LITTER, "leaf_litter", TRAVERSABLE, _R["dirt"], (120, 80, 40)),
+    # Knee-high, thin grass a Husky drives through (RELLIS-3D would call it grass).
+    SimClass(C.SPARSE_GRASS, "sparse_grass", TRAVERSABLE, _R["grass"], (150, 210, 90)),
+    # Loose broken rock: looks like gravel, stops a Husky (RELLIS-3D "rubble").
+    SimClass(C.RUBBLE, "rubble", NOT_TRAVERSABLE, _R["rubble"], (100, 100, 110), 0.35),
 )
 assert [c.id for c in CLASSES] == list(range(len(CLASSES))), "class ids must be dense"
 
 #: Materials painted into the terrain texture (everything else is an object, the sky or the ego).
-GROUND = (C.DIRT_TRAIL, C.DIRT_ROAD, C.SHORT_GRASS, C.GRAVEL, C.MUD, C.WATER, C.TALL_GRASS)
+GROUND = (
+    C.DIRT_TRAIL,
+    C.DIRT_ROAD,
+    C.SHORT_GRASS,
+    C.GRAVEL,
+    C.MUD,
+    C.WATER,
+    C.TALL_GRASS,
+    C.LEAF_LITTER,
+    C.SPARSE_GRASS,
+    C.RUBBLE,
+)
 OBSTACLES = (C.BUSH, C.TREE, C.ROCK, C.LOG)
 
 

@@ -13,10 +13,11 @@ from flint.core.hookspecs import Register
 
 @hookimpl
 def register_commands(register: Register) -> None:
-    from flint_sim.commands import SimPreview, SimRecord
+    from flint_sim.commands import SimAudit, SimPreview, SimRecord
 
     register(SimRecord)
     register(SimPreview)
+    register(SimAudit)
 
 
 @hookimpl

@@ -110,12 +110,15 @@ class Simulation:
             driver or DriverConfig(),
             driver_rng,
             self.control_div / self.physics.physics_hz,
+            [(o.xy, o.radius) for o in self.scene.obstacles],
         )
         self.controller: Controller = controller or self.driver.command
         """Maps the base pose to a command: the demonstrator, or a closed-loop planner."""
         self.rig: CameraRig | None = None
         if camera is not None:
-            self.rig = CameraRig(camera, self.scene, world, self.robot.body)
+            self.rig = CameraRig(
+                camera, self.scene, world, self.robot.body, world_seed(seed, world.name)
+            )
         self.light, self.light_phase = sun_lighting(world, light_rng)
         self.start_stamp_ns = start_stamp_ns
         self.tick = 0
@@ -219,7 +222,11 @@ class Simulation:
             raise ConfigError("this simulation has no camera; pass camera=CameraConfig(...)")
         T = self.robot.T_world_base()
         light = lighting_at(self.light, self.light_phase, self.time_s)
-        return CameraSample(self.stamp_ns, self.rig.render(T, light), T)
+        lin, ang = self.robot.body_twist()
+        rendered = self.rig.render(
+            T, light, t_s=self.time_s, speed_mps=float(lin[0]), yaw_rate=float(ang[2])
+        )
+        return CameraSample(self.stamp_ns, rendered, T)
 
     def metadata(self) -> dict[str, object]:
         """World facts recorded with every log: seed, biome, ontology and trail length."""

@@ -10,7 +10,7 @@ is the square ``[-size/2, size/2]^2`` centred on the origin.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -21,6 +21,8 @@ from flint_sim.noise import draw, fbm
 from flint_sim.ontology import CLASSES, GROUND, TRAVERSABLE, by_name
 
 TRAIL_SPACING_M = 0.25
+TRAIL_CLEAR_M = 1.0
+"""Half width around the centre line that edge hazards never cover (the Husky fits in it)."""
 
 
 @dataclass
@@ -69,6 +71,8 @@ class Layout:
     trail_distance: np.ndarray
     """(M, M) float32 distance of each texel centre to the trail centre line (metres)."""
     trail: Trail
+    world: WorldConfig | None = None
+    """The world as drawn for this log (trail width, bends, relief), for the log's metadata."""
 
     @property
     def texels(self) -> int:
@@ -191,20 +195,37 @@ def _background(cfg: WorldConfig, rng: np.random.Generator, m: int) -> np.ndarra
     return np.asarray(ids, np.uint8)[np.argmax(np.stack(scores), axis=0)]
 
 
+def _hazard_kinds(cfg: WorldConfig) -> list[int]:
+    return (
+        [by_name("water").id] * cfg.puddles
+        + [by_name("mud").id] * cfg.mud_patches
+        + [by_name("rubble").id] * cfg.rubble_patches
+    )
+
+
 def _paint_patches(
     material: np.ndarray, cfg: WorldConfig, trail: Trail, rng: np.random.Generator
-) -> None:
-    """Noisy discs of water and mud beside the trail, clear of the verge."""
+) -> np.ndarray:
+    """Noisy discs of water, mud and rubble beside the trail: most clear of the verge, a share
+    (``edge_hazards``) at the trail's edge where a planner meets them. Returns a (M, M) bool map
+    of the edge patches, whose texels on the trail's drivable middle are restored afterwards."""
     texel = cfg.size_m / material.shape[0]
-    kinds = [by_name("water").id] * cfg.puddles + [by_name("mud").id] * cfg.mud_patches
-    for cls in kinds:
+    edge = np.zeros(material.shape, bool)
+    for cls in _hazard_kinds(cfg):
         i = int(rng.integers(0, len(trail.points)))
         radius = draw(rng, cfg.patch_radius_m)
         normal = trail.tangent(i)[::-1] * np.array([-1.0, 1.0])
         side = rng.choice([-1.0, 1.0])
-        offset = trail.half_width[i] + cfg.trail.verge_m + 0.5 + radius + rng.uniform(0, 5)
+        at_edge = rng.uniform() < cfg.edge_hazards
+        if at_edge:  # centred just outside the trail surface: it eats the verge and the side
+            offset = trail.half_width[i] + 0.3 * radius + rng.uniform(0, cfg.trail.verge_m)
+        else:
+            offset = trail.half_width[i] + cfg.trail.verge_m + 0.5 + radius + rng.uniform(0, 5)
         centre = trail.points[i] + side * offset * normal
-        _paint_blob(material, centre, radius, cls, cfg.size_m, texel, rng)
+        painted = _paint_blob(material, centre, radius, cls, cfg.size_m, texel, rng)
+        if at_edge and painted is not None:
+            edge[painted] = True
+    return edge
 
 
 def _paint_blob(
@@ -215,19 +236,22 @@ def _paint_blob(
     size: float,
     texel: float,
     rng: np.random.Generator,
-) -> None:
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Paint a noisy disc; returns the (rows, cols) it painted, None if outside the world."""
     r_px = int(np.ceil(radius * 1.4 / texel)) + 2
     cx, cy = ((centre + size / 2) / texel).astype(int)
     y0, y1 = max(cy - r_px, 0), min(cy + r_px, material.shape[0])
     x0, x1 = max(cx - r_px, 0), min(cx + r_px, material.shape[1])
     if y1 <= y0 or x1 <= x0:
-        return
+        return None
     yy, xx = np.mgrid[y0:y1, x0:x1]
     d = np.hypot(
         (xx + 0.5) * texel - size / 2 - centre[0], (yy + 0.5) * texel - size / 2 - centre[1]
     )
     wobble = 1 + 0.3 * fbm(rng, (y1 - y0, x1 - x0), max(2.0, r_px / 2))
-    material[y0:y1, x0:x1][d < radius * wobble] = cls
+    inside = d < radius * wobble
+    material[y0:y1, x0:x1][inside] = cls
+    return yy[inside], xx[inside]
 
 
 def _regions(material: np.ndarray) -> np.ndarray:
@@ -255,9 +279,36 @@ def _heights(cfg: WorldConfig, rng: np.random.Generator, dist_v: np.ndarray) -> 
     return (h * (1 - near) + smooth * near).astype(np.float32)
 
 
+def drawn_world(cfg: WorldConfig, rng: np.random.Generator) -> WorldConfig:
+    """The world with its per-log draws made: trail half width and bends, terrain relief."""
+    t = cfg.trail
+    trail = replace(
+        t,
+        half_width_m=_draw_or(
+            rng, t.half_width_range_m, t.half_width_m, "trail.half_width_range_m"
+        ),
+        wobble=_draw_or(rng, t.wobble_range, t.wobble, "trail.wobble_range"),
+    )
+    relief = _draw_or(rng, cfg.relief_range_m, cfg.relief_m, "relief_range_m")
+    return replace(cfg, trail=trail, relief_m=relief)
+
+
+def _draw_or(rng: np.random.Generator, bounds: list[float], fixed: float, what: str) -> float:
+    """A draw from ``bounds``, or ``fixed`` when the range is empty (always one rng draw, so the
+    streams after it do not shift when a range is switched off)."""
+    value = float(rng.uniform())
+    if not bounds:
+        return fixed
+    if len(bounds) != 2 or bounds[0] > bounds[1]:
+        raise ConfigError(f"{what} must be [low, high] with low <= high, or [], got {bounds}")
+    return bounds[0] + value * (bounds[1] - bounds[0])
+
+
 def generate_layout(cfg: WorldConfig, rng: np.random.Generator) -> Layout:
-    """The full layout of a world: trail, materials, regions and heights, from ``rng``."""
+    """The full layout of a world: trail, materials, regions and heights, from ``rng`` (after
+    the per-log draws of :func:`drawn_world`, recorded in ``Layout.world``)."""
     _check_traversable_corridor(cfg)
+    cfg = drawn_world(cfg, rng)
     m = cfg.texture_px
     trail = make_trail(cfg.trail, rng)
     if cfg.trail.radius_m * (1 + cfg.trail.wobble) + cfg.trail.road_half_width_m > cfg.size_m / 2:
@@ -267,16 +318,19 @@ def generate_layout(cfg: WorldConfig, rng: np.random.Generator) -> Layout:
         )
     dist, nearest = _trail_fields(trail, m, cfg.size_m)
     material = _background(cfg, rng, m)
-    _paint_patches(material, cfg, trail, rng)
+    edge_patches = _paint_patches(material, cfg, trail, rng)
     edge = np.clip(fbm(rng, (m, m), 1.0 / (cfg.size_m / m)), -1, 1) * trail.edge_noise_m
     ragged = dist + edge
-    verge = ragged < trail.half_width[nearest] + cfg.trail.verge_m
+    verge = (ragged < trail.half_width[nearest] + cfg.trail.verge_m) & ~edge_patches
     material[verge] = _ground_class(cfg.trail.verge_material)
-    on_trail = ragged < trail.half_width[nearest]
+    on_trail = (ragged < trail.half_width[nearest]) & ~edge_patches
     material[on_trail] = trail.material[nearest][on_trail]
+    middle = dist < np.maximum(trail.half_width[nearest] * 0.5, TRAIL_CLEAR_M)
+    material[middle] = trail.material[nearest][middle]  # the centre line stays drivable
     n_v = cfg.terrain_cells + 1
     dist_v = cv2.resize(dist, (n_v, n_v), interpolation=cv2.INTER_LINEAR)
-    return Layout(cfg.size_m, _heights(cfg, rng, dist_v), material, _regions(material), dist, trail)
+    heights = _heights(cfg, rng, dist_v)
+    return Layout(cfg.size_m, heights, material, _regions(material), dist, trail, cfg)
 
 
 def _check_traversable_corridor(cfg: WorldConfig) -> None:

@@ -40,8 +40,32 @@ def test_long_drive_never_leaves_traversable_ground(
     assert all(s.hazard == 0 for s in odom)
 
 
+def test_detours_leave_the_trail_over_several_traversable_materials(world) -> None:
+    """Off-trail driving like a person collecting data: verge, grass, litter, gravel, never a
+    hazard, back onto the trail afterwards."""
+    with Simulation(world, 1, driver=DriverConfig(detours_per_minute=4.0)) as sim:
+        odom = [s for s in sim.run(150.0, render=False) if isinstance(s, OdomSample)]
+        assert sim.violations == 0 and sim.collisions == 0
+        assert sim.driver.detours >= 2
+        layout = sim.layout
+        wheels = np.concatenate([sim.robot.wheel_contacts_xy(s.T_odom_base) for s in odom])
+    iy, ix = layout.texel_index(wheels)
+    off = layout.trail_distance[iy, ix] > layout.trail.half_width.max()
+    assert off.mean() > 0.1, f"only {off.mean():.0%} of wheel contacts off the trail"
+    materials = set(layout.material[iy, ix][off].tolist())
+    assert len(materials) >= 2, [by_name_of(m) for m in materials]
+    assert off[-200:].mean() < 1.0, "it comes back to the trail"
+
+
+def by_name_of(cls: int) -> str:
+    from flint_sim.ontology import CLASSES
+
+    return CLASSES[cls].name
+
+
 def test_drives_at_human_speeds_with_stops_and_wander(world) -> None:
-    _, _, samples, layout = _drive(world, 4, 120.0, DriverConfig(stops_per_minute=3.0))
+    on_trail = DriverConfig(stops_per_minute=3.0, detours_per_minute=0.0)
+    _, _, samples, layout = _drive(world, 4, 120.0, on_trail)
     cmds = np.array([(s.command.v, s.command.omega) for s in samples if isinstance(s, CmdSample)])
     moving = cmds[:, 0] > 0.05
     assert 0.02 < (~moving).mean() < 0.5, "stationary segments exist but do not dominate"
@@ -64,10 +88,12 @@ def test_same_seed_same_trajectory(world) -> None:
 
 
 @pytest.mark.parametrize("hazard", [C.WATER, C.MUD, C.TALL_GRASS], ids=lambda h: C(h).name)
-def test_hazard_ground_slows_the_robot_and_raises_the_flag(world, hazard: int) -> None:
-    with Simulation(world, 0, controller=lambda T: Command(1.0, 0.0)) as sim:
+def test_hazard_ground_slows_the_robot_and_raises_the_flag(world_factory, hazard: int) -> None:
+    flat = world_factory(relief_m=0.0, relief_range_m=[])  # no slope to speed it up or down
+    with Simulation(flat, 0, controller=lambda T: Command(1.0, 0.0)) as sim:
         lay = sim.layout
         centres = lay.texel_centres(*np.nonzero(lay.material == hazard))
+        centres = centres[np.abs(centres).max(axis=1) < lay.size_m / 2 - 5]  # not off the edge
         candidates = centres[:: max(1, len(centres) // 400)]
         # start where the ground 1 m around is most purely this hazard
         ring = np.array([[dx, dy] for dx in (-1.0, 0, 1.0) for dy in (-1.0, 0, 1.0)])

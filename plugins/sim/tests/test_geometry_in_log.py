@@ -74,7 +74,8 @@ def test_the_log_says_where_the_ground_is_and_what_the_robot_is(drive) -> None:
     frame = next(iter(source.frames()))
     assert source.robot_geometry == HUSKY_GEOMETRY
     # the frame's base is on the ground: the camera sits its mounting height above it
-    assert frame.T_base_camera[2, 3] == pytest.approx(drive.camera.height_m, abs=1e-6)
+    low, high = drive.camera.height_range_m or [drive.camera.height_m] * 2
+    assert low - 1e-6 <= frame.T_base_camera[2, 3] <= high + 1e-6
 
 
 def test_corridor_from_the_logged_geometry_hits_the_true_wheel_contact_at_2_s(drive) -> None:

@@ -52,7 +52,7 @@ def test_rellis_mapping_agrees_with_the_truth_table(cls) -> None:
 
 def test_hazards_are_exactly_the_slow_ground() -> None:
     slow = {c.name for c in CLASSES if c.speed_factor < 1}
-    assert slow == {"mud", "water", "tall_grass"}
+    assert slow == {"mud", "water", "tall_grass", "rubble"}
 
 
 def test_lookup_tables_map_images() -> None:

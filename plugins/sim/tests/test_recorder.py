@@ -18,6 +18,7 @@ from flint.io.ros_convert import (
 )
 from flint.io.rosbag2_writer import ros2_typestore
 from flint_sim.messages import TOPICS
+from flint_sim.ontology import CLASSES
 from flint_sim.recorder import record
 
 EXPECTED_TOPICS = {
@@ -78,7 +79,9 @@ def test_every_topic_is_written_and_reads_back(recorded) -> None:
 
 def test_camera_info_and_static_tf_are_the_rendering_camera(recorded, world_factory) -> None:
     from flint_sim.camera import intrinsics, mount
+    from flint_sim.render import log_mounting
     from flint_sim.robot import BASE_HEIGHT_M
+    from flint_sim.simulation import world_seed
 
     cfg, _, msgs = recorded
     model = camera_info_to_model(msgs["/camera/camera_info"][0][1])
@@ -87,7 +90,8 @@ def test_camera_info_and_static_tf_are_the_rendering_camera(recorded, world_fact
     assert set(edges) == {"camera_optical_frame", "base_footprint"}
     edge = edges["camera_optical_frame"]
     assert edge.parent_frame == "base_link"
-    np.testing.assert_allclose(edge.matrix, mount(cfg.camera, BASE_HEIGHT_M), atol=1e-12)
+    drawn = log_mounting(cfg.camera, world_seed(cfg.seed, cfg.world.name))
+    np.testing.assert_allclose(edge.matrix, mount(cfg.camera, BASE_HEIGHT_M, *drawn), atol=1e-12)
     footprint = edges["base_footprint"]
     assert footprint.parent_frame == "base_link"
     np.testing.assert_allclose(footprint.matrix[:3, 3], [0, 0, -BASE_HEIGHT_M], atol=1e-12)
@@ -101,7 +105,7 @@ def test_label_images_have_the_documented_encodings(recorded) -> None:
     traversable = np.asarray(trav.data).reshape(trav.height, trav.width)
     instance = np.asarray(inst.data).view("<u2").reshape(inst.height, inst.width)
     assert set(np.unique(traversable)) <= {0, 1, 255}
-    assert semantic.max() <= 13 and instance.max() > 0
+    assert semantic.max() < len(CLASSES) and instance.max() > 0
     rgb = image_to_rgb(msgs["/camera/image_raw"][0][1])
     assert rgb.shape == (*semantic.shape, 3)
 

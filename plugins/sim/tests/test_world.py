@@ -9,7 +9,7 @@ from flint.core.errors import ConfigError
 from flint_sim.config import biome_names, load_biome
 from flint_sim.obstacles import place_obstacles
 from flint_sim.ontology import CLASSES, GROUND, TRAVERSABLE, by_name, lut
-from flint_sim.terrain import generate_layout
+from flint_sim.terrain import TRAIL_CLEAR_M, generate_layout
 from flint_sim.texture import paint_terrain
 
 TRAV = lut("traversable") == TRAVERSABLE
@@ -26,19 +26,27 @@ def test_same_seed_same_world_other_seed_other_world(world) -> None:
     assert not np.array_equal(a.material, c.material)
 
 
-def test_trail_corridor_is_traversable(world) -> None:
+def test_trail_middle_is_traversable_and_hazards_meet_its_edge(world) -> None:
     lay = _layout(world)
-    nearest_hw = lay.trail.half_width.min() - lay.trail.edge_noise_m
-    inside = lay.trail_distance.ravel() < nearest_hw
-    assert inside.sum() > 1000
-    assert TRAV[lay.material.ravel()[inside]].all()
+    middle = lay.trail_distance.ravel() < min(TRAIL_CLEAR_M, 0.5 * lay.trail.half_width.min())
+    assert middle.sum() > 1000
+    assert TRAV[lay.material.ravel()[middle]].all()
     assert lay.material_at(lay.trail.points).tolist() == lay.trail.material.tolist()
+    near = lay.trail_distance.ravel() < lay.trail.half_width.max() + world.trail.verge_m
+    assert (~TRAV[lay.material.ravel()[near]]).sum() > 0, "no hazard at the trail's edge"
+
+
+def test_without_edge_hazards_the_whole_trail_is_traversable(world_factory) -> None:
+    lay = _layout(world_factory(edge_hazards=0.0))
+    inside = lay.trail_distance.ravel() < lay.trail.half_width.min() - lay.trail.edge_noise_m
+    assert TRAV[lay.material.ravel()[inside]].all()
 
 
 def test_every_hazard_and_background_material_appears(world) -> None:
     lay = _layout(world)
     present = set(np.unique(lay.material).tolist())
-    for name in ("dirt_trail", "dirt_road", "short_grass", "gravel", "mud", "water", "tall_grass"):
+    names = ("dirt_trail", "dirt_road", "short_grass", "gravel", "mud", "water", "tall_grass")
+    for name in (*names, "rubble", "leaf_litter", "sparse_grass"):
         assert by_name(name).id in present, name
 
 

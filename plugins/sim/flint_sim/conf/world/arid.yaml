@@ -10,6 +10,7 @@ ground:
   short_grass: 0.25
   tall_grass: 0.2
   gravel: 0.55
+  sparse_grass: 0.2
 ground_feature_m: 8.0
 puddles: 4
 mud_patches: 5
@@ -35,6 +36,31 @@ palette:
     - 15
     - -10
     streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.18
+    - 0.18
+    lookalikes:
+    - mud
+    - dirt_road
+    - leaf_litter
+    lookalike_prob: 0.25
+    detail:
+    - gravel
+    - noise
+    - brick
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
   dirt_road:
     rgb:
     - 214
@@ -47,6 +73,29 @@ palette:
     - 15
     - -10
     streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.15
+    - 0.15
+    lookalikes:
+    - dirt_trail
+    - gravel
+    lookalike_prob: 0.25
+    detail:
+    - gravel
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
   short_grass:
     rgb:
     - 150
@@ -59,6 +108,29 @@ palette:
     - 10
     - -10
     streaks: 0.1
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 8.0
+    - 0.18
+    - 0.18
+    lookalikes:
+    - tall_grass
+    - sparse_grass
+    lookalike_prob: 0.3
+    detail:
+    - grass
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
   gravel:
     rgb:
     - 182
@@ -71,6 +143,29 @@ palette:
     - 5
     - 0
     streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.2
+    - 0.3
+    lookalikes:
+    - rubble
+    - dirt_road
+    lookalike_prob: 0.3
+    detail:
+    - gravel
+    - brick
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
   mud:
     rgb:
     - 110
@@ -83,6 +178,30 @@ palette:
     - -8
     - -5
     streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.18
+    - 0.2
+    lookalikes:
+    - dirt_trail
+    - leaf_litter
+    lookalike_prob: 0.4
+    detail:
+    - brick
+    - gravel
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.15
+    sheen: 0.35
   water:
     rgb:
     - 96
@@ -95,6 +214,27 @@ palette:
     - 20
     - 30
     streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.15
+    - 0.15
+    lookalikes:
+    - mud
+    lookalike_prob: 0.3
+    detail:
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.85
+    sheen: 0.5
   tall_grass:
     rgb:
     - 196
@@ -107,6 +247,133 @@ palette:
     - 20
     - -15
     streaks: 0.4
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 8.0
+    - 0.18
+    - 0.18
+    lookalikes:
+    - short_grass
+    - sparse_grass
+    lookalike_prob: 0.3
+    detail:
+    - grass
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
+  leaf_litter:
+    rgb:
+    - 134
+    - 104
+    - 72
+    jitter: 0.14
+    grain: 0.28
+    hue_shift:
+    - 24
+    - 10
+    - -6
+    streaks: 0.05
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 8.0
+    - 0.18
+    - 0.2
+    lookalikes:
+    - mud
+    - dirt_trail
+    lookalike_prob: 0.3
+    detail:
+    - gravel
+    - grass
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
+  sparse_grass:
+    rgb:
+    - 172
+    - 160
+    - 98
+    jitter: 0.14
+    grain: 0.2
+    hue_shift:
+    - 26
+    - 18
+    - -10
+    streaks: 0.25
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 8.0
+    - 0.18
+    - 0.18
+    lookalikes:
+    - short_grass
+    - tall_grass
+    lookalike_prob: 0.3
+    detail:
+    - grass
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
+  rubble:
+    rgb:
+    - 170
+    - 150
+    - 126
+    jitter: 0.08
+    grain: 0.36
+    hue_shift:
+    - 10
+    - 6
+    - 0
+    streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.2
+    - 0.3
+    lookalikes:
+    - gravel
+    lookalike_prob: 0.4
+    detail:
+    - gravel
+    - brick
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
 objects:
   trunk:
   - 110
@@ -133,6 +400,10 @@ objects:
   - 118
   - 92
   jitter: 0.15
+  world_hsv_jitter:
+  - 8.0
+  - 0.15
+  - 0.15
 trail:
   radius_m: 32.0
   wobble: 0.2

@@ -10,6 +10,8 @@ ground:
   short_grass: 0.45
   tall_grass: 0.3
   gravel: 0.1
+  leaf_litter: 0.35
+  sparse_grass: 0.15
 ground_feature_m: 10.0
 puddles: 10
 mud_patches: 10
@@ -35,6 +37,31 @@ palette:
     - 15
     - -10
     streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.18
+    - 0.18
+    lookalikes:
+    - mud
+    - dirt_road
+    - leaf_litter
+    lookalike_prob: 0.25
+    detail:
+    - gravel
+    - noise
+    - brick
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
   dirt_road:
     rgb:
     - 150
@@ -47,6 +74,29 @@ palette:
     - 15
     - -10
     streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.15
+    - 0.15
+    lookalikes:
+    - dirt_trail
+    - gravel
+    lookalike_prob: 0.25
+    detail:
+    - gravel
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
   short_grass:
     rgb:
     - 62
@@ -59,6 +109,29 @@ palette:
     - 20
     - -5
     streaks: 0.1
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 8.0
+    - 0.18
+    - 0.18
+    lookalikes:
+    - tall_grass
+    - sparse_grass
+    lookalike_prob: 0.3
+    detail:
+    - grass
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
   gravel:
     rgb:
     - 118
@@ -71,6 +144,29 @@ palette:
     - 5
     - 0
     streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.2
+    - 0.3
+    lookalikes:
+    - rubble
+    - dirt_road
+    lookalike_prob: 0.3
+    detail:
+    - gravel
+    - brick
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
   mud:
     rgb:
     - 64
@@ -83,6 +179,30 @@ palette:
     - -8
     - -5
     streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.18
+    - 0.2
+    lookalikes:
+    - dirt_trail
+    - leaf_litter
+    lookalike_prob: 0.4
+    detail:
+    - brick
+    - gravel
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.15
+    sheen: 0.35
   water:
     rgb:
     - 52
@@ -95,6 +215,27 @@ palette:
     - 20
     - 30
     streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.15
+    - 0.15
+    lookalikes:
+    - mud
+    lookalike_prob: 0.3
+    detail:
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.85
+    sheen: 0.5
   tall_grass:
     rgb:
     - 96
@@ -107,6 +248,133 @@ palette:
     - 20
     - -15
     streaks: 0.35
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 8.0
+    - 0.18
+    - 0.18
+    lookalikes:
+    - short_grass
+    - sparse_grass
+    lookalike_prob: 0.3
+    detail:
+    - grass
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
+  leaf_litter:
+    rgb:
+    - 70
+    - 50
+    - 32
+    jitter: 0.14
+    grain: 0.28
+    hue_shift:
+    - 24
+    - 10
+    - -6
+    streaks: 0.05
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 8.0
+    - 0.18
+    - 0.2
+    lookalikes:
+    - mud
+    - dirt_trail
+    lookalike_prob: 0.3
+    detail:
+    - gravel
+    - grass
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
+  sparse_grass:
+    rgb:
+    - 88
+    - 116
+    - 50
+    jitter: 0.14
+    grain: 0.2
+    hue_shift:
+    - 26
+    - 18
+    - -10
+    streaks: 0.25
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 8.0
+    - 0.18
+    - 0.18
+    lookalikes:
+    - short_grass
+    - tall_grass
+    lookalike_prob: 0.3
+    detail:
+    - grass
+    - noise
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
+  rubble:
+    rgb:
+    - 112
+    - 108
+    - 100
+    jitter: 0.08
+    grain: 0.36
+    hue_shift:
+    - 10
+    - 6
+    - 0
+    streaks: 0.0
+    world_hsv_jitter:
+    - 10.0
+    - 0.2
+    - 0.15
+    looks: 3
+    look_hsv_jitter:
+    - 6.0
+    - 0.2
+    - 0.3
+    lookalikes:
+    - gravel
+    lookalike_prob: 0.4
+    detail:
+    - gravel
+    - brick
+    detail_strength: 0.22
+    detail_scale:
+    - 0.5
+    - 1.2
+    look_patch_m: 8.0
+    reflect: 0.0
+    sheen: 0.0
 objects:
   trunk:
   - 80
@@ -133,6 +401,10 @@ objects:
   - 80
   - 58
   jitter: 0.15
+  world_hsv_jitter:
+  - 8.0
+  - 0.15
+  - 0.15
 trail:
   radius_m: 32.0
   wobble: 0.2
