@@ -99,3 +99,30 @@ def test_rates_that_do_not_divide_the_physics_rate_are_rejected(world) -> None:
 
     with pytest.raises(ConfigError, match=r"camera\.rate_hz"):
         Simulation(world, 0, camera=CameraConfig(rate_hz=7.0))
+
+
+@pytest.mark.parametrize("biome", ["forest", "meadow", "arid"])
+def test_biome_yaml_states_only_what_differs_from_the_world_defaults(biome: str) -> None:
+    from importlib import resources
+
+    import yaml
+
+    from flint.config import dataclass_defaults
+
+    node = yaml.safe_load(
+        (resources.files("flint_sim.conf") / "world" / f"{biome}.yaml").read_text()
+    )
+    defaults = dataclass_defaults(WorldConfig)
+
+    def repeated(values: dict, dflt: dict, where: str) -> list[str]:
+        out = []
+        for key, value in values.items():
+            if isinstance(value, dict) and isinstance(dflt.get(key), dict):
+                out += repeated(value, dflt[key], f"{where}{key}.")
+            elif key in dflt and dflt[key] == value:
+                out.append(where + key)
+        return out
+
+    node.pop("ground")  # a mix, listed whole on purpose
+    node.pop("name")  # every biome names itself
+    assert repeated(node, defaults, "") == []
