@@ -9,7 +9,8 @@ lists what exists.
 - :func:`build_group`: every node of a several-node group (``head``, ``sink``, ``strategy``);
 - :func:`build_config_for`: a plain options dataclass (``GridSpec``) from a node;
 - :func:`top_level_options`: a command's ``options`` dataclass from its config's top level;
-- :func:`apply_process_options`: logging and torch threads, first thing in a command.
+- :func:`apply_process_options`: logging and torch threads, first thing in a command;
+- :func:`write_report`: a command's JSON report (``out=``), its folder made.
 
 Every group selects its plugin by ``name``; in a several-node group it defaults to the node's
 key (``sink.mcap`` is the ``mcap`` sink).
@@ -17,9 +18,11 @@ key (``sink.mcap`` is the ``mcap`` sink).
 
 from __future__ import annotations
 
+import json
 import logging
 from collections.abc import Mapping
 from dataclasses import fields
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -35,6 +38,7 @@ __all__ = [
     "build_group",
     "build_plugin",
     "top_level_options",
+    "write_report",
 ]
 
 _DEFAULT_THREADS = torch.get_num_threads()
@@ -77,3 +81,12 @@ def top_level_options(cls: type, cfg: DictConfig) -> Any:
     names = {f.name for f in fields(cls)}
     node = {k: v for k, v in cfg.items() if k in names or not OmegaConf.is_dict(v)}
     return build_config_for(cls, OmegaConf.create(node))
+
+
+def write_report(path: str, report: Any) -> Path:
+    """Write ``report`` as indented JSON to ``path`` (folders made) and say where."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=2))
+    print(f"report: {out}")
+    return out

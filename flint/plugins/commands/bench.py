@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import json
 import logging
-from pathlib import Path
 from typing import Any
 
+from flint.assemble import write_report
 from flint.bench.options import BenchOptions
 from flint.core.command import Command
 from flint.core.hookspecs import Register, hookimpl
@@ -31,10 +30,7 @@ class BenchCommand(Command):
         rep = report(run_bench(self.registry, cfg))
         print(format_report(rep))
         if cfg.out:
-            out = Path(cfg.out)
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(rep, indent=2))
-            print(f"report: {out}")
+            write_report(cfg.out, rep)
         return 0 if all(v["cosine_ok"] for v in rep["variants"].values()) else 1
 
 

@@ -6,10 +6,9 @@ hand it to the recorder or the preview; heavy imports (pybullet) happen only whe
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
 from typing import Any, ClassVar
 
+from flint.assemble import write_report
 from flint.core.command import Command
 from flint_sim.audit import AuditConfig
 from flint_sim.config import PreviewConfig, RecordConfig, to_dataclass
@@ -73,8 +72,5 @@ class SimAudit(Command):
         report = run_audit(config)
         print(format_report(report))
         if config.out:
-            out = Path(config.out)
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(report, indent=2))
-            print(f"report: {out}")
+            write_report(config.out, report)
         return 0
