@@ -9,7 +9,8 @@ lists what exists.
 - :func:`build_group`: every node of a several-node group (``head``, ``sink``, ``strategy``);
 - :func:`build_config_for`: a plain options dataclass (``GridSpec``) from a node;
 - :func:`top_level_options`: a command's ``options`` dataclass from its config's top level;
-- :func:`apply_process_options`: logging and torch threads, first thing in a command;
+- :func:`apply_process_options`: logging and torch threads, first thing in a command
+  (:func:`set_threads` alone to switch thread counts, as the bench does);
 - :func:`write_report`: a command's JSON report (``out=``), its folder made.
 
 Every group selects its plugin by ``name``; in a several-node group it defaults to the node's
@@ -37,6 +38,7 @@ __all__ = [
     "build_config_for",
     "build_group",
     "build_plugin",
+    "set_threads",
     "top_level_options",
     "write_report",
 ]
@@ -47,6 +49,11 @@ _DEFAULT_THREADS = torch.get_num_threads()
 def apply_process_options(log_level: str, threads: int) -> None:
     """Logging format and level, and torch's intra-op thread count (0 = torch's default)."""
     logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
+    set_threads(threads)
+
+
+def set_threads(threads: int) -> None:
+    """torch's intra-op thread count; 0 restores torch's default for this machine."""
     torch.set_num_threads(int(threads) if threads and threads > 0 else _DEFAULT_THREADS)
 
 

@@ -22,7 +22,7 @@ from typing import Any
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from flint.assemble import build_config_for, build_group
+from flint.assemble import build_config_for, build_group, set_threads
 from flint.bench.frames import SyntheticConfig, SyntheticFrameSource
 from flint.bench.measure import backbone_flops, head_costs, head_flops, machine, matmul_gflops
 from flint.bench.ops import breakdowns
@@ -83,7 +83,7 @@ def run_bench(registry: Registry, cfg: DictConfig) -> Measurements:
     opts = BenchOptions.from_config(cfg)
     with _scratch(opts.scratch) as scratch:
         OmegaConf.update(cfg, "scratch", str(scratch), force_add=True)
-        _set_threads(opts.threads[0])
+        set_threads(opts.threads[0])
         base, info = build_backbone(registry, cfg.backbone, opts, scratch)
         source = SyntheticFrameSource(
             SyntheticConfig(image_size=list(opts.image_size), encoding=opts.frame_encoding)
@@ -107,7 +107,7 @@ def run_bench(registry: Registry, cfg: DictConfig) -> Measurements:
         costs = _head_costs(heads, base, source, projector, opts)
         ops = {}
         if opts.breakdown:
-            _set_threads(opts.threads[0])
+            set_threads(opts.threads[0])
             ops = breakdowns(base, [v.runtime for v in variants], failed)
     return Measurements(
         opts, info, heads_info, variants, rounds, matmul, costs, machine(), failed, ops
@@ -122,14 +122,6 @@ def _scratch(path: str) -> Iterator[Path]:
         return
     with tempfile.TemporaryDirectory(prefix="flint-bench-") as tmp:
         yield Path(tmp)
-
-
-_DEFAULT_THREADS = torch.get_num_threads()
-
-
-def _set_threads(threads: int) -> None:
-    """``threads`` intra-op threads; 0 = torch's default for this machine."""
-    torch.set_num_threads(threads if threads > 0 else _DEFAULT_THREADS)
 
 
 def build_backbone(
@@ -195,7 +187,7 @@ def build_variants(
     variants: list[Variant] = []
     failed: dict[str, str] = {}
     for threads in opts.threads:
-        _set_threads(threads)
+        set_threads(threads)
         reference = base.extract(images).features
         for runtime in opts.runtime:
             t0 = time.perf_counter()
@@ -243,7 +235,7 @@ def _warm_up(
 def _run(
     pipe: Pipeline, v: Variant, source: SyntheticFrameSource, opts: BenchOptions, frames: int
 ) -> tuple[float, dict[str, dict[str, float]], int]:
-    _set_threads(v.threads)
+    set_threads(v.threads)
     pipe.timer = StageTimer()
     summary = pipe.run(
         source, batch_size=opts.batch, max_frames=frames, prefetch=v.prefetch, overlap=v.overlap
@@ -263,7 +255,7 @@ def time_rounds(
     steps = _progress(opts, opts.repeats * len(variants))
     for r in range(opts.repeats):
         for t in opts.threads:
-            _set_threads(t)
+            set_threads(t)
             matmul[t].append(matmul_gflops(opts.matmul_size))
         k = r % len(variants)
         for v in [*variants[k:], *variants[:k]]:
@@ -285,7 +277,7 @@ def _head_costs(
     features = base.extract(source.images[:1]).features
     costs = {}
     for t in opts.threads:
-        _set_threads(t)
+        set_threads(t)
         costs[t] = head_costs(dict(heads), features, projector, opts.head_precision)
     return costs
 
