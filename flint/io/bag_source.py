@@ -10,6 +10,7 @@ practice, so a camera_info published once (latched) serves every image. Whole-ba
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 from collections.abc import Collection, Iterator
@@ -110,6 +111,8 @@ class BagSource(FrameSource):
         if self.config.every < 1:
             raise ConfigError(f"source.every must be 1 or more, got {self.config.every}")
         self._tol_ns = round(self.config.tolerance_s * 1e9)
+        self._ctx: _Context | None = None
+        """The first pass of the last frames() (odometry for future_poses)."""
 
     def frames(self) -> Iterator[Frame]:
         """Frames in time order; raises SourceError when the bag as a whole is unusable."""
@@ -199,8 +202,9 @@ class BagSource(FrameSource):
         )
         return offset
 
-    def read_metadata(self) -> dict[str, Any]:
-        """The log's metadata JSON (``metadata_topic``), {} when the log has none."""
+    @functools.cached_property
+    def metadata(self) -> dict[str, Any]:
+        """The log's metadata JSON (``metadata_topic``), {} when the log has none; read once."""
         topic = self.config.metadata_topic
         if not topic:
             return {}
@@ -220,25 +224,21 @@ class BagSource(FrameSource):
     @property
     def robot_geometry(self) -> RobotGeometry | None:
         """The robot geometry recorded in the log's metadata, None if it records none."""
-        values = self.read_metadata().get("robot_geometry")
+        values = self.metadata.get("robot_geometry")
         return RobotGeometry.from_dict(values) if isinstance(values, dict) else None
 
     def future_poses(self, stamp_ns: int, horizon_s: float, step_s: float = 0.05) -> np.ndarray:
         """(N, 4, 4) base poses in odom from ``stamp_ns`` to ``stamp_ns + horizon_s`` (the frames'
         base: lowered to the ground like theirs), every ``step_s``; only while frames() runs or
         after it. Raises :class:`SkipFrame` when the log ends before the horizon."""
-        ctx = getattr(self, "_ctx", None)
+        ctx = self._ctx
         if ctx is None:
             raise SourceError("future_poses needs the log's odometry: iterate frames() first")
-        steps = np.arange(0.0, horizon_s + 1e-9, step_s)
-        poses = [self._pose(ctx, stamp_ns + round(t * 1e9)) for t in steps]
         if ctx.odom is not None and stamp_ns + round(horizon_s * 1e9) > ctx.odom.stamps[-1]:
             raise SkipFrame("log ends before the horizon", f"{horizon_s} s after {stamp_ns} ns")
-        if ctx.ground_offset_m:
-            lower = np.eye(4)
-            lower[2, 3] = ctx.ground_offset_m
-            poses = [T @ np.linalg.inv(lower) for T in poses]
-        return np.stack(poses)
+        steps = np.arange(0.0, horizon_s + 1e-9, step_s)
+        poses = np.stack([self._pose(ctx, stamp_ns + round(t * 1e9)) for t in steps])
+        return poses @ np.linalg.inv(_ground_under(ctx.ground_offset_m))
 
     def _add_tf(self, tf: TfTree, msg: Any, static: bool) -> None:
         for stamped in msg.transforms:
@@ -392,9 +392,15 @@ def _lower_base(
     offset_m: float, T_base_camera: np.ndarray, T_odom_base: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Re-express camera mount and pose in a frame ``offset_m`` below base_frame (on the ground)."""
-    T_ground_base = np.eye(4)
-    T_ground_base[2, 3] = offset_m
+    T_ground_base = _ground_under(offset_m)
     return T_ground_base @ T_base_camera, T_odom_base @ np.linalg.inv(T_ground_base)
+
+
+def _ground_under(offset_m: float) -> np.ndarray:
+    """T_ground_base: base_frame as seen from the ground ``offset_m`` below it."""
+    T = np.eye(4)
+    T[2, 3] = offset_m
+    return T
 
 
 def _pose_or_nan(pose: Any) -> np.ndarray:

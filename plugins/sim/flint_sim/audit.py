@@ -104,7 +104,7 @@ def audit_log(path: str, cfg: AuditConfig, rng: np.random.Generator) -> LogAudit
     """Read one log's frames (ground truth included) and collect its statistics."""
     gt = {"semantic": TOPICS.semantic, "traversable": TOPICS.traversable}
     source = BagSource(BagSource.Config(path=path, ground_truth_topics=gt, every=cfg.every))
-    meta = source.read_metadata()
+    meta = source.metadata
     if "biome" not in meta:
         raise SourceError(f"{path} has no simulator metadata on {TOPICS.world}: not a sim log")
     geometry = source.robot_geometry or RobotGeometry()

@@ -4,6 +4,7 @@ geometry, read by BagSource on its own; a corridor drawn from them lands where t
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -39,9 +40,7 @@ def _source(cfg: RecordConfig, **options) -> BagSource:
 def _true_contacts_px(cfg: RecordConfig, frame, later) -> np.ndarray:
     """Where the wheels really touch the terrain at ``later`` (sim odometry is ground truth, the
     terrain height comes from the world's own heightfield), seen by the camera of ``frame``."""
-    layout = generate_layout(
-        cfg.world, np.random.default_rng(world_seed(cfg.seed, cfg.world.name).spawn(4)[0])
-    )
+    layout = _layout(cfg)
     ly = HUSKY_GEOMETRY.track_m / 2
     T_world_link = later @ _raise(BASE_HEIGHT_M)  # back to base_link
     mid = np.array([[0.0, ly, 0, 1], [0.0, -ly, 0, 1]]) @ T_world_link.T  # below the wheels
@@ -50,6 +49,17 @@ def _true_contacts_px(cfg: RecordConfig, frame, later) -> np.ndarray:
     cam = (xyz - T_world_camera[:3, 3]) @ T_world_camera[:3, :3]
     uv = cam @ frame.camera.K.T
     return uv[:, :2] / uv[:, 2:3]
+
+
+_LAYOUTS: dict[str, Any] = {}
+
+
+def _layout(cfg: RecordConfig) -> Any:
+    """The log's world layout, generated once per log (the simulator's own, from its seed)."""
+    if cfg.out not in _LAYOUTS:
+        rng = np.random.default_rng(world_seed(cfg.seed, cfg.world.name).spawn(4)[0])
+        _LAYOUTS[cfg.out] = generate_layout(cfg.world, rng)
+    return _LAYOUTS[cfg.out]
 
 
 def _raise(dz: float) -> np.ndarray:
