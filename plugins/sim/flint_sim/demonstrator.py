@@ -29,6 +29,8 @@ MAX_ACCEL = 0.8
 MAX_OMEGA = 1.0
 MAX_LATERAL_ACCEL = 0.6
 DETOUR_SPEED_MPS = 1.2
+HALF_DIAGONAL_M = 0.5 * float(np.hypot(*FOOTPRINT_M))
+"""Half the chassis diagonal: how far a corner reaches from the base when it turns."""
 REJOIN_AHEAD_M = (4.0, 8.0, 12.0, 2.0, 16.0)
 """Trail points (metres ahead of the nearest) tried in turn as the goal of a way back."""
 MAX_DEVIATION_M = 0.35
@@ -86,10 +88,8 @@ class Demonstrator:
     ) -> None:
         self.layout, self.cfg, self.rng, self.dt = layout, cfg, rng, dt
         self.trail = layout.trail
-        self.planner = DetourPlanner(
-            layout, obstacles, 0.5 * float(np.hypot(*FOOTPRINT_M)), cfg.clearance_m
-        )
-        self.rescue = DetourPlanner(layout, obstacles, 0.5 * float(np.hypot(*FOOTPRINT_M)), 0.0)
+        self.planner = DetourPlanner(layout, obstacles, HALF_DIAGONAL_M, cfg.clearance_m)
+        self.rescue = self.planner.with_margin(HALF_DIAGONAL_M)
         """Tighter grid (no clearance) to get back when the detour grid has no way."""
         self.path: np.ndarray | None = None
         """The detour being driven ((N, 2) world points), None on the trail."""
@@ -184,8 +184,9 @@ class Demonstrator:
 
     def max_offset(self, i: int) -> float:
         """Largest lateral offset that keeps the chassis on the trail surface with the margin."""
-        half_diag = 0.5 * float(np.hypot(*FOOTPRINT_M))
-        limit = self.trail.half_width[i] - self.trail.edge_noise_m - self.cfg.margin_m - half_diag
+        limit = (
+            self.trail.half_width[i] - self.trail.edge_noise_m - self.cfg.margin_m - HALF_DIAGONAL_M
+        )
         return max(0.0, float(limit))
 
     def _update_noise(self, i: int) -> None:

@@ -9,6 +9,7 @@ costs more than open ground, so a detour really leaves the trail instead of hugg
 
 from __future__ import annotations
 
+import copy
 import itertools
 from collections.abc import Sequence
 
@@ -43,16 +44,29 @@ class DetourPlanner:
         self.cell = layout.size_m / self.n
         self.hard = self._blocked(obstacles)
         """Cells the robot's footprint itself must not touch (ungrown)."""
-        self.grow = int(np.ceil((robot_half_diagonal_m + clearance_m) / self.cell))
+        self._trail = (
+            cv2.resize(
+                (layout.trail_distance < layout.trail.half_width.max()).astype(np.float32),
+                (self.n, self.n),
+                interpolation=cv2.INTER_AREA,
+            )
+            > 0.5
+        )
+        self._grow_by(robot_half_diagonal_m + clearance_m)
+
+    def _grow_by(self, margin_m: float) -> None:
+        """Blocked cells grown by ``margin_m`` and the search costs that follow from them."""
+        self.grow = int(np.ceil(margin_m / self.cell))
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * self.grow + 1, 2 * self.grow + 1))
         self.blocked = cv2.dilate(self.hard.astype(np.uint8), disk) > 0
-        trail = cv2.resize(
-            (layout.trail_distance < layout.trail.half_width.max()).astype(np.float32),
-            (self.n, self.n),
-            interpolation=cv2.INTER_AREA,
-        )
-        self.costs = np.where(trail > 0.5, TRAIL_COST, 1.0)
+        self.costs = np.where(self._trail, TRAIL_COST, 1.0)
         self.costs[self.blocked] = np.inf
+
+    def with_margin(self, margin_m: float) -> DetourPlanner:
+        """The same world grown by another margin (the rasterised world is shared, not redone)."""
+        other = copy.copy(self)
+        other._grow_by(margin_m)
+        return other
 
     def _blocked(self, obstacles: Sequence[tuple[np.ndarray, float]]) -> np.ndarray:
         """(n, n) bool: any non-traversable texel or obstacle footprint in the cell."""
