@@ -15,7 +15,6 @@ option gets one made from its schema (``sink=recording`` works for any registere
 
 from __future__ import annotations
 
-import difflib
 import importlib.resources
 import re
 from collections.abc import Sequence
@@ -32,7 +31,7 @@ from omegaconf.errors import OmegaConfBaseException
 from flint.core.errors import ConfigError
 from flint.core.ipm import GridSpec
 from flint.core.kinds import GROUP_KINDS, KINDS
-from flint.core.registry import SELECTOR_KEY, Registry
+from flint.core.registry import SELECTOR_KEY, Registry, unknown_name_message
 
 CORE_SEARCH_PATH = "pkg://flint.conf"
 SCHEMA_GROUP = "schema"
@@ -203,9 +202,4 @@ def _explain(exc: Exception, overrides: Sequence[str], registry: Registry) -> st
 def _unknown_option(registry: Registry, group: str, option: str) -> str:
     """'unknown sink option 'mcpa'': what the group offers, the closest one, how to install."""
     options = sorted({o for o, _ in config_groups(registry).get(group, [])})
-    msg = f"unknown {group} option '{option}'. Available: {', '.join(options) or 'none installed'}."
-    close = difflib.get_close_matches(option, options, n=1)
-    if close:
-        msg += f" Did you mean '{close[0]}'?"
-    hint = registry.install_hint(option)
-    return msg + (f" {hint}." if hint else "")
+    return unknown_name_message(f"{group} option", option, options, registry.install_hint(option))
