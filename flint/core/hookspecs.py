@@ -5,7 +5,8 @@ and calls ``register`` once per object it provides:
 
 - one hook per plugin kind, named in :data:`flint.core.kinds.KINDS` (``register_backbones``,
   ``register_heads``, ``register_label_strategies``, ``register_segmenters``,
-  ``register_sinks``, ``register_sources``, ``register_commands``): ``register(cls)`` with a
+  ``register_sinks``, ``register_sources``, ``register_planners``,
+  ``register_commands``): ``register(cls)`` with a
   subclass of the kind's ABC; names are unique across all plugins;
 - :meth:`FlintHookspecs.register_configs`: Hydra config search paths;
 - :meth:`FlintHookspecs.register_install_hints`: how to install plugins that are not installed.

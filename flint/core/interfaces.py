@@ -23,7 +23,7 @@ from flint.core.corridor import Corridor, above_horizon, driven_corridor
 from flint.core.errors import FrameError, SourceError
 from flint.core.robot import RobotGeometry
 from flint.core.trajectory import Trajectory
-from flint.core.types import Estimate, FeatureGrid, Frame, PatchLabels
+from flint.core.types import Costmap, Estimate, FeatureGrid, Frame, PatchLabels
 
 
 @dataclass
@@ -298,6 +298,25 @@ class Segmenter(Plugin):
     @abstractmethod
     def segment(self, frame: Frame, prompts: Sequence[Prompt | str]) -> list[InstanceMask]:
         """Instance masks of a frame's (H, W, 3) image for each prompt (strings are text)."""
+
+
+class Planner(Plugin):
+    """A path on a costmap from a start towards a goal (the arena's planner, a robot's local one).
+
+    Costs follow ``nav_msgs/OccupancyGrid``: 0 free … 100 lethal, -1 unknown; how a planner
+    weighs unknown cells and where it draws the lethal line is its own configuration.
+    """
+
+    @abstractmethod
+    def plan(
+        self, costmap: Costmap, start_xy: np.ndarray, goal_xy: np.ndarray
+    ) -> np.ndarray | None:
+        """``(N, 2)`` xy points in the costmap's frame from ``start_xy`` towards ``goal_xy``.
+
+        The path ends at the goal when the goal is inside the costmap and reachable, otherwise
+        at the reachable cell that brings the robot closest to it. None when the start is
+        outside the costmap or nothing around it is passable.
+        """
 
 
 class CostmapSink(Plugin):

@@ -15,6 +15,7 @@ from flint.core.interfaces import (
     FrameSource,
     Head,
     LabelStrategy,
+    Planner,
     Plugin,
     Segmenter,
 )
@@ -52,6 +53,7 @@ KINDS: tuple[PluginKind, ...] = (
     PluginKind("segmenter", Segmenter, "register_segmenters", "instance segmenters", "segmenter"),
     PluginKind("sink", CostmapSink, "register_sinks", "costmap outputs", "sink", several=True),
     PluginKind("source", FrameSource, "register_sources", "frame inputs", "source"),
+    PluginKind("planner", Planner, "register_planners", "path planners on costmaps", "planner"),
     PluginKind("command", Command, "register_commands", "``flint <name>`` commands"),
 )
 

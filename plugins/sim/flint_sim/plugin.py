@@ -1,5 +1,5 @@
-"""Entry point of the ``flint-sim`` distribution: commands, the live source, the
-``oracle`` segmenter and configs.
+"""Entry point of the ``flint-sim`` distribution: commands (``flint sim …``, ``flint arena``),
+the live source, the ``oracle`` segmenter and configs.
 
 Registration imports only light modules; pybullet is imported when a world is built.
 """
@@ -14,11 +14,13 @@ from flint.core.hookspecs import Register
 
 @hookimpl
 def register_commands(register: Register) -> None:
+    from flint_sim.arena.command import ArenaCommand
     from flint_sim.commands import SimAudit, SimPreview, SimRecord
 
     register(SimRecord)
     register(SimPreview)
     register(SimAudit)
+    register(ArenaCommand)
 
 
 @hookimpl

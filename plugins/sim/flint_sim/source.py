@@ -69,25 +69,30 @@ class SimSource(FrameSource):
                 yield self._frame(sample, sim.rig)
 
     def _frame(self, sample: Any, rig: Any) -> Frame:
-        r = sample.rendered
         self.stats.delivered += 1
-        return Frame(
-            stamp_ns=sample.stamp_ns,
-            image=r.rgb,
-            camera=rig.model,
-            T_base_camera=rig.T_base_camera,
-            T_odom_base=sample.T_odom_base,
-            frame_id=CAMERA_FRAME,
-            seq=self.stats.delivered - 1,
-            ground_truth={
-                "semantic": r.semantic,
-                "instance": r.instance,
-                "traversable": r.traversable,
-                "depth": r.depth_m,
-            },
-        )
+        return camera_frame(sample, rig, self.stats.delivered - 1)
 
     def close(self) -> None:
         if self._sim is not None:
             self._sim.close()
             self._sim = None
+
+
+def camera_frame(sample: Any, rig: Any, seq: int) -> Frame:
+    """A simulator camera sample as a FLINT :class:`Frame`, ground truth included."""
+    r = sample.rendered
+    return Frame(
+        stamp_ns=sample.stamp_ns,
+        image=r.rgb,
+        camera=rig.model,
+        T_base_camera=rig.T_base_camera,
+        T_odom_base=sample.T_odom_base,
+        frame_id=CAMERA_FRAME,
+        seq=seq,
+        ground_truth={
+            "semantic": r.semantic,
+            "instance": r.instance,
+            "traversable": r.traversable,
+            "depth": r.depth_m,
+        },
+    )
