@@ -70,7 +70,7 @@ class ArenaOptions:
     """Length of a trail route."""
     waypoint_spacing_m: float = 10.0
     """Distance between a trail route's waypoints (the planner's successive goals)."""
-    waypoints: list[list[float]] = field(default_factory=list)
+    waypoints: list[Any] = field(default_factory=list)
     """[[x, y], ...] world points for route=waypoints."""
     world: WorldConfig = field(default_factory=WorldConfig)
     camera: CameraConfig = field(default_factory=_arena_camera)
@@ -197,7 +197,7 @@ def _setup(opts: ArenaOptions, seed: int, lethal: int) -> Any:
 
     if opts.route not in ROUTES:
         raise ConfigError(f"unknown route {opts.route!r}: choose one of {', '.join(ROUTES)}")
-    route = RouteConfig(opts.route, opts.route_m, opts.waypoint_spacing_m, opts.waypoints)
+    route = RouteConfig(opts.route, opts.route_m, opts.waypoint_spacing_m, _points(opts.waypoints))
     return EpisodeSetup(
         opts.world,
         seed,
@@ -209,6 +209,14 @@ def _setup(opts: ArenaOptions, seed: int, lethal: int) -> Any:
         opts.driven_cost,
         lethal,
     )
+
+
+def _points(waypoints: list[Any]) -> list[list[float]]:
+    try:
+        points = [[float(x), float(y)] for x, y in waypoints]
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"waypoints must be [[x, y], ...] in metres, got {waypoints!r}") from exc
+    return points
 
 
 def _drive(setup: Any, perception: Any, planner: Any, progress: bool) -> Any:
