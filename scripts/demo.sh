@@ -9,19 +9,22 @@
 #   4. record an arid drive (the held-out biome), exported in RELLIS-3D layout: zero-shot
 #      AUROC / AUPRC / IoU there, and the driven-cost percentile on its log;
 #   5. flint run +head=stego on the held-out log into a rosbag2 MCAP (open it in Foxglove);
-#   6. the report: one HTML page with every table and picture.
+#   6. the closed loop: each head (and the two bounds) drives a route through a new forest
+#      on its own costmap; interventions, autonomy, the longest stretch;
+#   7. the report: one HTML page with every table and picture.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 FLINT=${FLINT:-.venv/bin/flint}
 OUT=${OUT:-runs/demo}
 STRATEGIES=${STRATEGIES:-traj,sam3,stego,hltm}
 DURATION=${DURATION:-45}
+ARENA_M=${ARENA_M:-100}
 rm -rf "$OUT"
 start=$(date +%s)
 stage() { echo; echo "== [$(( $(date +%s) - start )) s] $*"; }
 heads() { local IFS=,; local list=(); for s in $STRATEGIES; do list+=("$OUT/heads/$s.safetensors"); done; echo "[${list[*]}]"; }
 
-stage "1/6 record a forest drive; a first head and its pictures"
+stage "1/7 record a forest drive; a first head and its pictures"
 "$FLINT" sim record world=forest seed=1 duration="$DURATION" out="$OUT/logs/forest_1"
 "$FLINT" label data="[$OUT/logs/forest_1]" strategy=[hltm] out="$OUT/preview_labels" \
     cache="$OUT/features" val_fraction=0
@@ -32,16 +35,16 @@ stage "1/6 record a forest drive; a first head and its pictures"
 echo "first pictures (preview head, not the result): $OUT/preview/run/pictures"
 "$FLINT" sim record world=meadow seed=2 duration="$DURATION" out="$OUT/logs/meadow_2"
 
-stage "2/6 label both drives with $STRATEGIES"
+stage "2/7 label both drives with $STRATEGIES"
 "$FLINT" label data="$OUT/logs" strategy="[$STRATEGIES]" out="$OUT/labels" cache="$OUT/features" \
     figure=150 figure_run=forest_1
 
-stage "3/6 train the heads"
+stage "3/7 train the heads"
 for s in ${STRATEGIES//,/ }; do
     "$FLINT" train strategy="$s" labels="$OUT/labels" out="$OUT/heads/$s.safetensors"
 done
 
-stage "4/6 the held-out biome: zero-shot (RELLIS-3D layout) and driven cost"
+stage "4/7 the held-out biome: zero-shot (RELLIS-3D layout) and driven cost"
 "$FLINT" sim record world=arid seed=3 duration=30 out="$OUT/test_logs/arid_3" \
     rellis_out="$OUT/rellis" rellis_every=5
 # the difficulty baselines: what image rows or a fixed prior map alone score on each held-out biome
@@ -50,12 +53,15 @@ stage "4/6 the held-out biome: zero-shot (RELLIS-3D layout) and driven cost"
 "$FLINT" eval zero-shot heads="$(heads)" data="$OUT/rellis" out="$OUT/eval" audit="$OUT/eval/audit.json"
 "$FLINT" eval driven-cost heads="$(heads)" data="$OUT/test_logs" out="$OUT/eval"
 
-stage "5/6 flint run +head=stego on the held-out log"
+stage "5/7 flint run +head=stego on the held-out log"
 "$FLINT" run +head=stego head.stego.checkpoint="$OUT/heads/stego.safetensors" \
     source.path="$OUT/test_logs/arid_3" sink=[mcap,png] out="$OUT/run"
 
-stage "6/6 the report"
-"$FLINT" report labels="$OUT/labels" heads="$OUT/heads" eval="$OUT/eval" \
+stage "6/7 the closed loop: every head drives $ARENA_M m of trail in a new forest (seed 5)"
+"$FLINT" arena heads="$(heads)" world=forest seed=5 route_m="$ARENA_M" out="$OUT/arena"
+
+stage "7/7 the report"
+"$FLINT" report labels="$OUT/labels" heads="$OUT/heads" eval="$OUT/eval" arena="$OUT/arena" \
     pictures="[$(ls "$OUT"/run/pictures/*.png | head -1)]" out="$OUT/report.html" \
     title="FLINT demo - simulated forest and meadow - held-out arid biome"
 
@@ -63,5 +69,6 @@ echo
 echo "done in $(( $(date +%s) - start )) s"
 echo "report (open in a browser):                $OUT/report.html"
 echo "eval.json:                                 $OUT/eval/eval.json"
+echo "arena.json:                                $OUT/arena/arena.json"
 echo "costmaps (rosbag2 MCAP, open in Foxglove): $OUT/run/costmap_bag"
 echo "pictures (overlay | costmap):              $OUT/run/pictures"

@@ -95,6 +95,7 @@ def build_report(
     evaluation: Path | None,
     pictures: list[Path],
     title: str,
+    arena: Path | None = None,
 ) -> str:
     """The report of an experiment from its output folders (each optional)."""
     sections: list[tuple[str, str]] = []
@@ -171,7 +172,40 @@ def build_report(
                 dc["heads"], ["mean", "frames", "beats_reference_logs", "baseline"], "head"
             )
             sections.append(("Driven-cost percentile", content))
+    if arena is not None and (arena / "arena.json").is_file():
+        sections.append(("Closed loop (flint arena)", arena_section(arena)))
     extra = "".join(_img(p, p.stem) for p in pictures if p.is_file())
     if extra:
         sections.append(("Pictures", extra))
     return render(sections, title)
+
+
+ARENA_COLUMNS = [
+    "role",
+    "distance_m",
+    "autonomy_pct",
+    "longest_stretch_m",
+    "longest_stretch_s",
+    "interventions",
+    "major",
+    "minor",
+    "driven_cost_percentile",
+    "completed",
+]
+
+
+def arena_section(arena: Path) -> str:
+    """The arena's table (like the paper's Table III) and its trajectory pictures."""
+    report = json.loads((arena / "arena.json").read_text())
+    seeds = ", ".join(str(s) for s in report["seeds"])
+    content = (
+        f"<p>World {html.escape(str(report['world']))}, route {html.escape(str(report['route']))}"
+        f" ({_cell(report['route_m'])} m), seeds {html.escape(seeds)}; planner "
+        f"{html.escape(str(report['planner'].get('name')))}; CPU {html.escape(str(report['cpu']))}."
+        " Same world, route and seeds for every head; ground_truth and constant are the upper "
+        "and lower bounds. Major: the head called the hazard traversable.</p>"
+    )
+    content += table(report["heads"], ARENA_COLUMNS, "head")
+    for fig in sorted(arena.glob("trajectories_seed*.png")):
+        content += _img(fig, f"arena trajectories, {fig.stem.split('_')[-1]}")
+    return content

@@ -1,4 +1,5 @@
-"""``flint report``: one self-contained HTML page of an experiment (labels, training, evaluation)."""
+"""``flint report``: one self-contained HTML page of an experiment (labels, training, evaluation,
+closed loop)."""
 
 from __future__ import annotations
 
@@ -23,6 +24,8 @@ class ReportOptions:
     """A folder of trained heads and their .json training reports ("" = none)."""
     eval: str = ""
     """A flint eval output folder with eval.json ("" = none)."""
+    arena: str = ""
+    """A flint arena output folder with arena.json ("" = none)."""
     pictures: list[str] = field(default_factory=list)
     """More pictures to embed (costmaps, overlays of a run)."""
     title: str = "FLINT report"
@@ -43,19 +46,25 @@ class ReportCommand(Command):
         opts: ReportOptions = top_level_options(ReportOptions, cfg)
         folders = {
             k: Path(v).expanduser() if v else None
-            for k, v in (("labels", opts.labels), ("heads", opts.heads), ("eval", opts.eval))
+            for k, v in (
+                ("labels", opts.labels),
+                ("heads", opts.heads),
+                ("eval", opts.eval),
+                ("arena", opts.arena),
+            )
         }
         missing = [f"{k}={p}" for k, p in folders.items() if p is not None and not p.is_dir()]
         if missing:
             raise ConfigError(f"not a folder: {', '.join(missing)}")
         if not any(folders.values()) and not opts.pictures:
-            raise ConfigError("nothing to report: pass labels=, heads=, eval= or pictures=")
+            raise ConfigError("nothing to report: pass labels=, heads=, eval=, arena= or pictures=")
         page = build_report(
             folders["labels"],
             folders["heads"],
             folders["eval"],
             [Path(p) for p in opts.pictures],
             opts.title,
+            folders["arena"],
         )
         out = Path(opts.out)
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -161,6 +161,15 @@ def test_identical_inputs_give_identical_metrics(tmp_path: Path) -> None:
     assert set(a["keys"]) == set(KEYS) and all(set(KEYS) <= set(h) for h in a["heads"].values())
     assert (tmp_path / "a" / "trajectories_seed1.png").stat().st_size > 10_000
     assert "random" in first.stdout and "(lower bound)" in first.stdout
+    assert "min per km" in first.stdout  # the run's own timing is printed
+    # the report shows the table and the trajectories
+    page = tmp_path / "report.html"
+    from flint import cli
+
+    assert cli.main(["report", f"arena={tmp_path / 'a'}", f"out={page}"]) == 0
+    text = page.read_text()
+    assert "Closed loop (flint arena)" in text and "longest_stretch_m" in text
+    assert text.count("data:image/png;base64") == 1 and "lower bound" in text
 
 
 def refused(res: subprocess.CompletedProcess[str], tmp_path: Path, *words: str) -> None:

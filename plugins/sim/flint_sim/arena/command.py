@@ -9,6 +9,7 @@ seed in turn on identical worlds; ``<out>/arena.json`` holds the metrics per run
 from __future__ import annotations
 
 import json
+import os
 import platform
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -147,6 +148,9 @@ class ArenaCommand(Command):
             mine = [r for r in results if r.seed == setup.seed]
             plot_runs(mine, out / f"trajectories_seed{setup.seed}.png")
         print(table(per_head))
+        for r in runs:
+            print(_timing(r))
+        print(f"CPU: {report['cpu']}, {os.cpu_count()} cores as seen by this process")
         print(f"arena: {out / 'arena.json'}")
         return 0
 
@@ -243,6 +247,18 @@ def _drive(setup: Any, perception: Any, planner: Any, progress: bool) -> Any:
         return episode.run()
     finally:
         bar.close()
+
+
+def _timing(run: dict[str, Any]) -> str:
+    """How long a run took on this machine, and per kilometre of route."""
+    done = run["progress_m"]
+    per_km = run["wall_s"] / 60.0 / (done / 1000.0) if done > 0 else float("nan")
+    ms = run["perception_ms_median"]
+    return (
+        f"{run['head']} seed {run['seed']}: {done:.0f} of {run['route_m']:.0f} m in "
+        f"{run['wall_s']:.0f} s ({per_km:.1f} min per km), {run['frames']} frames, "
+        f"perception median {'-' if ms is None else f'{ms:.1f}'} ms"
+    )
 
 
 def _config_dict(config: Any) -> dict[str, Any]:
