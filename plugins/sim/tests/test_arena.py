@@ -212,3 +212,28 @@ def test_a_world_seed_that_cannot_host_the_route_is_refused(tmp_path: Path) -> N
 def test_unknown_route_and_baselines_are_refused(tmp_path: Path) -> None:
     refused(arena(tmp_path, "route=ring"), tmp_path, "unknown route 'ring'")
     refused(arena(tmp_path, "baselines=[oracle]"), tmp_path, "unknown baselines")
+
+
+def test_latency_delays_each_costmap_by_simulated_time() -> None:
+    """With drive.latency_s the planner first sees a frame's costmap that much later."""
+
+    class Recording(McpPlanner):
+        def __init__(self) -> None:
+            super().__init__()
+            self.calls: list[float] = []
+
+        def plan(self, costmap: Any, start_xy: Any, goal_xy: Any) -> Any:
+            self.calls.append(episode.sim.time_s)
+            return super().plan(costmap, start_xy, goal_xy)
+
+    timings = {}
+    for latency in (0.0, 1.5):
+        s = setup(route_m=8.0)
+        s.drive.latency_s = latency
+        s.drive.max_time_s = 6.0
+        planner = Recording()
+        episode = Episode(s, ConstantPerception("constant", GridSpec(), (32, 32)), planner)
+        episode.run()
+        timings[latency] = planner.calls[0]
+    assert timings[0.0] == pytest.approx(0.0, abs=0.02)  # the first frame, at once
+    assert timings[1.5] == pytest.approx(1.5, abs=0.02)  # the first frame, 1.5 s later
