@@ -118,7 +118,9 @@ class Episode:
         self.pending: list[tuple[float, Costmap]] = []
         self.scored: list[tuple[float, np.ndarray, Costmap, int]] = []
         self.percentiles: list[float] = []
-        self.track: list[tuple[float, float, float, int]] = []
+        self.track = np.empty((4096, 4))
+        """Odometry rows (time, x, y, stretch); the first ``self.rows`` are filled."""
+        self.rows = 0
         self.interventions: list[Intervention] = []
         self.perception_ms: list[float] = []
         self.s = self.best_s = self.best_t = 0.0
@@ -152,7 +154,7 @@ class Episode:
             role=self.perception.role,
             seed=self.setup.seed,
             route=route,
-            track=np.asarray(self.track, dtype=np.float64).reshape(-1, 4),
+            track=self.track[: self.rows].copy(),
             interventions=self.interventions,
             completed=completed,
             progress_m=min(self.s, route.length),
@@ -219,7 +221,10 @@ class Episode:
     def _odometry(self, T: np.ndarray, now: float) -> bool:
         """Record the pose and check it; True when the route is done."""
         xy = T[:2, 3]
-        self.track.append((now, float(xy[0]), float(xy[1]), self.stretch))
+        if self.rows == len(self.track):
+            self.track = np.concatenate([self.track, np.empty_like(self.track)])
+        self.track[self.rows] = (now, xy[0], xy[1], self.stretch)
+        self.rows += 1
         self.s, off = self.route.project(xy, self.s)
         if self.progress is not None:
             self.progress(self.s, len(self.interventions))
@@ -287,15 +292,16 @@ class Episode:
         if not self.scored:
             return
         dc = self.setup.driven_cost
-        now = self.track[-1][0] if self.track else 0.0
+        track = self.track[: self.rows]
+        now = float(track[-1, 0]) if self.rows else 0.0
         keep = []
         for t, T, costmap, stretch in self.scored:
             if not force and now < t + dc.horizon_s and stretch == self.stretch:
                 keep.append((t, T, costmap, stretch))
                 continue
-            track = np.asarray(self.track)
-            sel = (track[:, 0] >= t) & (track[:, 0] <= t + dc.horizon_s) & (track[:, 3] == stretch)
-            driven = track[sel, 1:3]
+            lo, hi = np.searchsorted(track[:, 0], [t, t + dc.horizon_s + 1e-9])
+            window = track[lo:hi]
+            driven = window[window[:, 3] == stretch, 1:3]
             if len(driven) < 2:
                 continue
             self.percentiles.append(

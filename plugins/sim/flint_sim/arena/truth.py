@@ -38,6 +38,7 @@ class WorldTruth:
             cv2.circle(self.obstacle_mask, (int(ix), int(iy)), r, 1, thickness=-1)
         self.raster = _TRAVERSABLE[layout.material] & (self.obstacle_mask == 0)
         """(M, M) bool: drivable texels (rows along y, columns along x)."""
+        self._drivable: dict[int, np.ndarray] = {}
 
     def cells_of(self, xy: np.ndarray) -> list[tuple[int, int]]:
         iy, ix = self.layout.texel_index(np.atleast_2d(xy))
@@ -56,10 +57,12 @@ class WorldTruth:
         return CLASSES[int(self.layout.material[iy, ix])].name
 
     def drivable(self, half_width_m: float) -> np.ndarray:
-        """The raster eroded by ``half_width_m``: where the robot's centre may be."""
+        """The raster eroded by ``half_width_m``: where the robot's centre may be (cached)."""
         r = max(int(np.ceil(half_width_m / self.layout.texel_m)), 1)
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        return cv2.erode(self.raster.astype(np.uint8), kernel).astype(bool)
+        if r not in self._drivable:
+            kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+            self._drivable[r] = cv2.erode(self.raster.astype(np.uint8), kernel).astype(bool)
+        return self._drivable[r]
 
     def costmap_like(self, seen: Costmap) -> Costmap:
         """The perfect costmap over the cells ``seen`` knows: 0 drivable, 100 not."""
