@@ -144,3 +144,16 @@ def test_pure_pursuit_steers_towards_the_path() -> None:
     assert pp.command(pose(0, 0, 0), None) == (0.0, 0.0)
     v, w = pp.command(pose(0, 0, 0), np.array([[0.0, 0.0], [0.2, 1.0]]))  # a sharp turn
     assert abs(w) <= 1.0 + 1e-9 and v < 1.0
+
+
+def test_coarse_planning_keeps_every_hazard() -> None:
+    from flint.plugins.planners import coarsen
+
+    data = np.full((10, 10), -1)
+    data[0, 0] = 100  # one lethal cell in an otherwise unknown block
+    data[4:6, 4:6] = 10
+    data[5, 5] = 30
+    coarse = coarsen(grid(data), 0.2)
+    assert coarse.data.shape == (5, 5) and coarse.resolution == pytest.approx(0.2)
+    assert coarse.data[0, 0] == 100 and coarse.data[2, 2] == 30 and coarse.data[4, 4] == -1
+    assert coarsen(grid(data), 0.0) is not None and coarsen(grid(data), 0.0).data.shape == (10, 10)
