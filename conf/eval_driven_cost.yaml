@@ -4,5 +4,6 @@ defaults:
   - /schema/command/eval_driven_cost@_here_
   - source: bag
   - backbone: efficientnet_lite0
+  - executor: local
   - costmap: default
   - _self_

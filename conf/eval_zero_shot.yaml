@@ -3,4 +3,5 @@
 defaults:
   - /schema/command/eval_zero_shot@_here_
   - backbone: efficientnet_lite0
+  - executor: local
   - _self_

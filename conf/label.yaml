@@ -5,6 +5,7 @@ defaults:
   - /schema/command/label@_here_
   - source: bag
   - backbone: efficientnet_lite0
+  - executor: local
   - strategy: [traj]
   - _self_
 

@@ -33,14 +33,19 @@ from flint.core.errors import ConfigError
 from flint.core.ipm import GridSpec
 from flint.core.kinds import GROUP_KINDS, KINDS
 from flint.core.registry import SELECTOR_KEY, Registry, unknown_name_message
+from flint.executor import EXECUTORS
 
 CORE_SEARCH_PATH = "pkg://flint.conf"
 SCHEMA_GROUP = "schema"
 """ConfigStore group of the schemas made from dataclasses (``schema/sink/mcap``)."""
 FROM_SCHEMA = "(from its dataclass)"
 """The 'search path' of a group option made from a plugin's Config, for listings."""
-CORE_OPTIONS: dict[tuple[str, str], type] = {("costmap", "default"): GridSpec}
-"""Group options of the core that are a dataclass's defaults, with no YAML."""
+CORE_OPTIONS: dict[tuple[str, str], type] = {
+    ("costmap", "default"): GridSpec,
+    **{("executor", name): cls.Options for name, cls in EXECUTORS.items()},
+}
+"""Group options of the core that are a dataclass's defaults, with no YAML (the costmap grid;
+``executor=local|ray``, which runs the tasks of ``flint label`` and ``flint eval``)."""
 
 if not OmegaConf.has_resolver("now"):
     OmegaConf.register_new_resolver("now", lambda fmt: datetime.now().strftime(fmt))

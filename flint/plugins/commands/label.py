@@ -4,6 +4,10 @@ Three phases, each resumable: every run's backbone features into a cache shared 
 strategies; the dataset-level fit of strategies that need one (on the training split); then
 each run's labels for every strategy, one shard per strategy and run. Finished work is found by
 fingerprint and never redone; a run that fails on bad input is reported and the others finish.
+
+The per-run work of the first and last phase is one task per run, run by the configured
+executor (``executor=local``: here, in order; ``executor=ray``: on a cluster, each worker
+reading the logs and writing the shards by path); the fit stays here, it is dataset-level.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from flint.core.hookspecs import Register, hookimpl
 from flint.core.interfaces import Backbone, FrameSource, LabelStrategy
 from flint.core.registry import SELECTOR_KEY, Registry
 from flint.core.robot import RobotGeometry
+from flint.executor import Executor, Outcome, Task, Work, build_executor
 from flint.io.bag_reader import open_bag
 from flint.label.cache import FeatureCache, HoodOptions
 from flint.label.job import DropRules, label_run, shard_done, shard_path
@@ -106,18 +111,21 @@ class LabelCommand(Command):
         apply_process_options(opts.log_level, opts.threads)
         if opts.data is None:
             raise ConfigError("flint label needs data=<folder of logs> (or data=[a.mcap,b.mcap])")
-        strategies = self._strategies(cfg)
+        strategies = build_strategies(self.registry, cfg)
         data = opts.data if isinstance(opts.data, str) else list(opts.data)
         runs = find_runs(data)
         out = Path(opts.out).expanduser()
         split = split_runs([r.name for r in runs], opts.val_fraction, opts.seed)
+        executor = build_executor(cfg.get("executor"), progress=opts.progress)
         write_json_atomic(out / "split.json", {**split, "seed": opts.seed})
         backbone = build_plugin(self.registry, "backbone", cfg.backbone)
         cache = FeatureCache(_cache_dir(opts, out, backbone), backbone)
-        job = _Job(self.registry, cfg, opts, out, cache, backbone, strategies)
-        job.features(runs)
-        job.fit(strategies, [r for r in runs if r.name in split["train"] and r in job.ok])
-        job.label(runs)
+        live = _Live(self.registry, cfg, opts, backbone, cache, strategies)
+        job = _Job(live, out, executor)
+        with executor:
+            job.features(runs)
+            job.fit(strategies, [r for r in runs if r.name in split["train"] and r in job.ok])
+            job.label(runs)
         summary = job.summary(runs, split)
         write_json_atomic(out / "summary.json", summary)
         _print_summary(summary)
@@ -130,21 +138,23 @@ class LabelCommand(Command):
         print(f"summary: {out / 'summary.json'}")
         return 1 if job.failed else 0
 
-    def _strategies(self, cfg: Any) -> dict[str, LabelStrategy]:
-        strategies: dict[str, LabelStrategy] = build_group(self.registry, "strategy", cfg)
-        if not strategies:
-            names = sorted(n for n, _ in config_groups(self.registry).get("strategy", []))
-            raise ConfigError(
-                f"no label strategy: pass strategy=<name> or strategy=[a,b] (options: {', '.join(names)})"
-            )
-        for strategy in strategies.values():
-            name = strategy.segmenter_name
-            if name:
-                node = cfg.get("segmenter")
-                if not node or node.get(SELECTOR_KEY) != name:
-                    node = OmegaConf.create({SELECTOR_KEY: name})
-                strategy.bind_segmenter(self.registry.create("segmenter", name, node))
-        return strategies
+
+def build_strategies(registry: Registry, cfg: Any) -> dict[str, LabelStrategy]:
+    """Every configured strategy, with the segmenter it asks for bound."""
+    strategies: dict[str, LabelStrategy] = build_group(registry, "strategy", cfg)
+    if not strategies:
+        names = sorted(n for n, _ in config_groups(registry).get("strategy", []))
+        raise ConfigError(
+            f"no label strategy: pass strategy=<name> or strategy=[a,b] (options: {', '.join(names)})"
+        )
+    for strategy in strategies.values():
+        name = strategy.segmenter_name
+        if name:
+            node = cfg.get("segmenter")
+            if not node or node.get(SELECTOR_KEY) != name:
+                node = OmegaConf.create({SELECTOR_KEY: name})
+            strategy.bind_segmenter(registry.create("segmenter", name, node))
+    return strategies
 
 
 def _cache_dir(opts: LabelOptions, out: Path, backbone: Backbone) -> Path:
@@ -154,28 +164,36 @@ def _cache_dir(opts: LabelOptions, out: Path, backbone: Backbone) -> Path:
     return out / "features" / f"{backbone.backbone_id}-{h}x{w}"
 
 
-class _Job:
-    """The state of one ``flint label`` invocation across its phases."""
+class _Live:
+    """The live objects the per-run tasks work with: built by the command here, and once per
+    worker process from :class:`_RunWork` elsewhere."""
 
     def __init__(
         self,
         registry: Registry,
         cfg: Any,
         opts: LabelOptions,
-        out: Path,
-        cache: FeatureCache,
         backbone: Backbone,
+        cache: FeatureCache,
         strategies: dict[str, LabelStrategy],
     ) -> None:
-        self.registry, self.cfg, self.opts, self.out = registry, cfg, opts, out
-        self.cache, self.backbone, self.strategies = cache, backbone, strategies
-        self.failed: dict[str, str] = {}
-        self.ok: list[Run] = []
-        self.seconds: defaultdict[str, float] = defaultdict(float)
-        self.run_fp: dict[str, str] = {}
-        self.state_fp: dict[str, str] = {}
+        self.registry, self.cfg, self.opts = registry, cfg, opts
+        self.backbone, self.cache, self.strategies = backbone, cache, strategies
+        self.fitted: dict[str, str] = {}
+        """Fitting strategy -> the fingerprint of the state it holds."""
 
-    # --- sources ---------------------------------------------------------------------------
+    def load_fitted(self, wanted: dict[str, str], out: Path) -> None:
+        """Give each fitting strategy the state ``wanted`` names, from its file under ``out``
+        (once per process; the fit itself runs on the driver)."""
+        for name, fp in wanted.items():
+            if self.fitted.get(name) == fp:
+                continue
+            path = out / "labels" / name / "state.safetensors"
+            meta = read_metadata(path)
+            if meta is None or meta.get("fingerprint") != fp:
+                raise ConfigError(f"{path}: not the state {name} was fitted to on the driver")
+            self.strategies[name].load_state(read_tensors(path)[0])
+            self.fitted[name] = fp
 
     def source(self, run: Run, ground_truth: bool) -> FrameSource:
         """The configured source on one run's log (with the ground truth it has, if asked)."""
@@ -191,27 +209,141 @@ class _Job:
     def robot(self, source: FrameSource) -> RobotGeometry:
         return source.robot_geometry or self.opts.robot
 
+
+@dataclass
+class _RunWork(Work):
+    """What the per-run tasks of a job share, as plain data a cluster can ship: the composed
+    config (resolved), the cache and output folders. Both phases' tasks run on the same live
+    objects, so a worker builds them once per job."""
+
+    cfg: dict[str, Any]
+    cache_root: str
+    out: str
+    frame_progress: bool
+    """Per-run frame bars (only where the tasks run in the command's process)."""
+
+    def setup(self) -> _Live:
+        registry = Registry.load()
+        cfg = OmegaConf.create(self.cfg)
+        opts: LabelOptions = top_level_options(LabelOptions, cfg)
+        backbone = build_plugin(registry, "backbone", cfg.backbone)
+        cache = FeatureCache(self.cache_root, backbone)
+        strategies = build_strategies(registry, cfg)
+        return _Live(registry, cfg, opts, backbone, cache, strategies)
+
+    def run(self, live: _Live, task: _FeatureTask | _LabelTask) -> Any:
+        return task(live, self)
+
+
+@dataclass(frozen=True)
+class _FeatureTask:
+    """One run's backbone features into the cache; returns its frame count."""
+
+    run: Run
+    fingerprint: str
+    """Of the run's log (what the cache entry is checked against)."""
+
+    def __call__(self, live: _Live, work: _RunWork) -> int:
+        return live.cache.extract(
+            self.run,
+            live.source(self.run, ground_truth=False),
+            live.backbone,
+            self.fingerprint,
+            batch_size=live.opts.batch_size,
+            progress=work.frame_progress,
+            hood=live.opts.hood,
+        )
+
+
+@dataclass(frozen=True)
+class _LabelTask:
+    """One run's shards of the strategies still to do; returns each one's labelling seconds."""
+
+    run: Run
+    fingerprints: dict[str, str]
+    """Every strategy's shard fingerprint for this run."""
+    todo: list[str]
+    """The strategies whose shard is not done."""
+    fitted: dict[str, str]
+    """Fitting strategy -> the fingerprint of the state it labels with (read from its file)."""
+
+    def __call__(self, live: _Live, work: _RunWork) -> dict[str, float]:
+        live.load_fitted(self.fitted, Path(work.out))
+        source = live.source(self.run, ground_truth=True)
+        done = label_run(
+            self.run,
+            source,
+            {n: live.strategies[n] for n in self.todo},
+            live.cache,
+            Path(work.out),
+            self.fingerprints,
+            robot=live.robot(source),
+            drop=live.opts.drop,
+            progress=work.frame_progress,
+        )
+        return {name: res.seconds for name, res in done.items()}
+
+
+class _Job:
+    """The state of one ``flint label`` invocation across its phases."""
+
+    def __init__(self, live: _Live, out: Path, executor: Executor) -> None:
+        self.live, self.out, self.executor = live, out, executor
+        self.opts = live.opts
+        self.failed: dict[str, str] = {}
+        self.ok: list[Run] = []
+        self.seconds: defaultdict[str, float] = defaultdict(float)
+        self.run_fp: dict[str, str] = {}
+        self.state_fp: dict[str, str] = {}
+
+    @property
+    def cache(self) -> FeatureCache:
+        return self.live.cache
+
+    @property
+    def strategies(self) -> dict[str, LabelStrategy]:
+        return self.live.strategies
+
+    def source(self, run: Run, ground_truth: bool) -> FrameSource:
+        return self.live.source(run, ground_truth)
+
+    def robot(self, source: FrameSource) -> RobotGeometry:
+        return self.live.robot(source)
+
+    def _work(self) -> _RunWork:
+        cfg = OmegaConf.to_container(self.live.cfg, resolve=True)
+        assert isinstance(cfg, dict)
+        cfg.pop("executor", None)  # where tasks run changes nothing they make
+        return _RunWork(
+            cfg={str(k): v for k, v in cfg.items()},
+            cache_root=str(self.cache.root),
+            out=str(self.out),
+            frame_progress=self.opts.progress and self.executor.in_process,
+        )
+
+    def _run(self, work: _RunWork, tasks: list[Task], desc: str) -> dict[str, Outcome]:
+        outcomes = self.executor.map(work, tasks, desc=desc, state=self.live)
+        for task in tasks:
+            error = outcomes[task.key].error
+            if error is not None:
+                self._fail_message(task.key, error)
+        return outcomes
+
     # --- phase 1: features -----------------------------------------------------------------
 
     def features(self, runs: list[Run]) -> None:
         t0 = time.perf_counter()
+        tasks: list[Task] = []
         for run in runs:
             try:
                 self.run_fp[run.name] = fp = run.fingerprint()
-                if not self.cache.has(run, fp):
-                    source = self.source(run, ground_truth=False)
-                    self.cache.extract(
-                        run,
-                        source,
-                        self.backbone,
-                        fp,
-                        batch_size=self.opts.batch_size,
-                        progress=self.opts.progress,
-                        hood=self.opts.hood,
-                    )
-                self.ok.append(run)
-            except (FlintError, OSError) as exc:
+            except OSError as exc:
                 self._fail(run, exc)
+                continue
+            if not self.cache.has(run, fp):
+                tasks.append(Task(run.name, _FeatureTask(run, fp)))
+        self._run(self._work(), tasks, "features")
+        self.ok = [r for r in runs if r.name in self.run_fp and r.name not in self.failed]
         self.seconds["features"] += time.perf_counter() - t0
 
     # --- phase 2: dataset-level fits -------------------------------------------------------
@@ -238,6 +370,7 @@ class _Job:
                 torch.manual_seed(self.opts.seed)
                 strategy.fit(self._fit_sample(train))
                 write_atomic(path, strategy.state(), {"fingerprint": fp, "strategy": name})
+            self.live.fitted[name] = fp  # tasks run here label with it as it is
             self.seconds[f"fit:{name}"] += time.perf_counter() - t0
             self.state_fp[name] = fp
 
@@ -265,38 +398,27 @@ class _Job:
         return {name: fingerprint(*common, self.state_fp[name]) for name in self.strategies}
 
     def label(self, runs: list[Run]) -> None:
+        tasks: list[Task] = []
         for run in [r for r in runs if r in self.ok]:
             try:
-                source = self.source(run, ground_truth=True)
-                robot = self.robot(source)
-                fps = self.fingerprints(run, robot)
-                todo = {
-                    n: s
-                    for n, s in self.strategies.items()
-                    if not shard_done(self.out, n, run, fps[n])
-                }
-                if not todo:
-                    continue
-                done = label_run(
-                    run,
-                    source,
-                    todo,
-                    self.cache,
-                    self.out,
-                    fps,
-                    robot=robot,
-                    drop=self.opts.drop,
-                    progress=self.opts.progress,
-                )
+                fps = self.fingerprints(run, self.robot(self.source(run, ground_truth=True)))
             except (FlintError, OSError) as exc:
                 self._fail(run, exc)
                 continue
-            for name, res in done.items():
-                self.seconds[f"label:{name}"] += res.seconds
+            todo = [n for n in self.strategies if not shard_done(self.out, n, run, fps[n])]
+            fitted = {n: self.state_fp[n] for n in todo if self.strategies[n].fits}
+            if todo:
+                tasks.append(Task(run.name, _LabelTask(run, fps, todo, fitted)))
+        for outcome in self._run(self._work(), tasks, "labels").values():
+            for name, seconds in (outcome.value or {}).items():
+                self.seconds[f"label:{name}"] += seconds
 
     def _fail(self, run: Run, exc: BaseException) -> None:
-        self.failed[run.name] = f"{type(exc).__name__}: {exc}"
-        log.error("run %s failed: %s", run.name, exc)
+        self._fail_message(run.name, f"{type(exc).__name__}: {exc}")
+
+    def _fail_message(self, run: str, message: str) -> None:
+        self.failed[run] = message
+        log.error("run %s failed: %s", run, message)
 
     # --- summary ---------------------------------------------------------------------------
 

@@ -1,0 +1,246 @@
+"""``executor=ray``: the tasks of a phase on a Ray cluster (``pip install 'flint[ray]'``).
+
+Every node of the cluster runs the same FLINT and plugins, and sees the data and output
+folders at the same paths (shared storage): a task's arguments are names and paths, its work
+(configs as plain data) goes to the object store once per phase, and each worker process builds
+the live objects from it once (:meth:`Work.setup`) and keeps them for the tasks it runs next.
+
+A task whose worker dies (killed, out of memory, its node lost) is rerun, up to
+``max_retries`` times; its files are written atomically, so a killed attempt leaves nothing a
+later one or a reader would take. A task that fails on bad input is not rerun: it fails alone.
+"""
+
+from __future__ import annotations
+
+import logging
+import pickle
+import socket
+from collections.abc import Sequence
+from dataclasses import dataclass
+from hashlib import sha256
+from typing import Any
+
+from flint.core.errors import ConfigError
+from flint.executor.base import Executor, Outcome, Task, Work, check_keys, run_task
+from flint.executor.progress import JobProgress
+
+log = logging.getLogger(__name__)
+
+INSTALL = "pip install 'flint[ray]'"
+POLL_S = 0.5
+"""How often the progress line is refreshed while tasks run."""
+
+
+@dataclass
+class RayOptions:
+    """``executor=ray``: the tasks on a Ray cluster (every node with FLINT installed and the
+    data at the same paths)."""
+
+    name: str = "ray"
+    """The executor (local | ray)."""
+    address: str = ""
+    """The cluster: "" starts a Ray on this machine for the job; "auto" joins the one
+    ``ray start`` runs here; "ray://host:10001" a remote one through Ray Client; "host:6379"
+    its head directly."""
+    num_cpus: float = 1.0
+    """CPUs each task holds (torch in a task runs as many threads, at least one)."""
+    memory_mb: int = 0
+    """Memory each task reserves, in MiB (0: none; Ray then schedules by CPUs alone)."""
+    max_retries: int = 3
+    """Times a task is rerun when its worker dies (never for a task failing on bad input)."""
+    max_in_flight: int = 0
+    """Tasks handed to the cluster at once (0: all; the cluster queues what it cannot run)."""
+    local_cpus: int = 0
+    """CPUs of the Ray started when address is "" (0: all of this machine's)."""
+
+
+def import_ray() -> Any:
+    """The ``ray`` module, or a :class:`ConfigError` that says how to install it."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise ConfigError(f"executor=ray needs Ray, which is not installed: {INSTALL}") from exc
+    return ray
+
+
+class RayExecutor(Executor):
+    """Submits every task of a phase to Ray and gathers the outcomes as they finish."""
+
+    name = "ray"
+    Options = RayOptions
+    in_process = False
+
+    def __init__(self, options: RayOptions | None = None, *, progress: bool = True) -> None:
+        self.options = opts = options or RayOptions()
+        self.progress = progress
+        if opts.num_cpus <= 0 or opts.memory_mb < 0 or opts.max_retries < 0:
+            raise ConfigError(
+                "executor.num_cpus must be > 0, executor.memory_mb and executor.max_retries >= 0"
+            )
+        if opts.max_in_flight < 0 or opts.local_cpus < 0:
+            raise ConfigError("executor.max_in_flight and executor.local_cpus must be >= 0")
+        self.ray = import_ray()
+        self._started = False
+
+    # --- connection ----------------------------------------------------------------------
+
+    def __enter__(self) -> RayExecutor:
+        ray, opts = self.ray, self.options
+        if ray.is_initialized():
+            return self
+        if opts.address not in ("", "auto"):
+            _check_reachable(opts.address)
+        kwargs: dict[str, Any] = {"logging_level": logging.WARNING, "include_dashboard": False}
+        if opts.address:
+            kwargs["address"] = opts.address
+        elif opts.local_cpus:
+            kwargs["num_cpus"] = opts.local_cpus
+        try:
+            ray.init(**kwargs)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            raise ConfigError(_connect_error(opts.address, exc)) from exc
+        self._started = True
+        log.info("ray: %s CPUs in the cluster", ray.cluster_resources().get("CPU", 0))
+        return self
+
+    def close(self) -> None:
+        if self._started:
+            self.ray.shutdown()
+            self._started = False
+
+    # --- tasks ---------------------------------------------------------------------------
+
+    def map(
+        self, work: Work, tasks: Sequence[Task], *, desc: str, state: Any = None
+    ) -> dict[str, Outcome]:
+        check_keys(tasks)
+        if not tasks:
+            return {}
+        if not self.ray.is_initialized():
+            self.__enter__()
+        remote = self._remote()
+        key = sha256(pickle.dumps(work)).hexdigest()[:16]
+        work_ref = self.ray.put(work)
+        queue = list(tasks)
+        pending: dict[Any, Task] = {}
+        outcomes: dict[str, Outcome] = {}
+        progress = JobProgress(desc, len(tasks), enabled=self.progress)
+        limit = self.options.max_in_flight or len(tasks)
+        try:
+            while queue or pending:
+                while queue and len(pending) < limit:
+                    task = queue.pop(0)
+                    pending[remote.remote(key, work_ref, task, self._threads())] = task
+                done, _ = self.ray.wait(list(pending), num_returns=1, timeout=POLL_S)
+                for ref in done:
+                    task = pending.pop(ref)
+                    outcomes[task.key] = outcome = self._outcome(ref, task)
+                    progress.finished(outcome.ok, self._running(len(pending)))
+                if not done:
+                    progress.started(self._running(len(pending)))
+        finally:
+            for ref in pending:
+                self.ray.cancel(ref)
+            progress.close()
+        return outcomes
+
+    def _remote(self) -> Any:
+        opts = self.options
+        resources: dict[str, Any] = {
+            "num_cpus": opts.num_cpus,
+            "max_retries": opts.max_retries,
+            "retry_exceptions": False,
+        }
+        if opts.memory_mb:
+            resources["memory"] = opts.memory_mb * 1024 * 1024
+        return self.ray.remote(_run_on_worker).options(**resources)
+
+    def _threads(self) -> int:
+        return max(1, int(self.options.num_cpus))
+
+    def _outcome(self, ref: Any, task: Task) -> Outcome:
+        exceptions = self.ray.exceptions
+        try:
+            outcome: Outcome = self.ray.get(ref)
+        except exceptions.RayTaskError:
+            raise  # a bug in the task, raised here as it would be by the local executor
+        except exceptions.RayError as exc:
+            tries = self.options.max_retries + 1
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            return Outcome(
+                task.key, error=f"{type(exc).__name__}: lost its worker {tries} times ({first})"
+            )
+        return outcome
+
+    def _running(self, in_flight: int) -> int:
+        """Tasks holding CPUs on the cluster now (at most those in flight)."""
+        try:
+            total = self.ray.cluster_resources().get("CPU", 0.0)
+            free = self.ray.available_resources().get("CPU", 0.0)
+        except (ConnectionError, RuntimeError):
+            return in_flight
+        return min(in_flight, round((total - free) / self.options.num_cpus))
+
+
+_WORKER_STATE: dict[str, Any] = {}
+"""This worker process's live objects for the phase it ran last (key: the work's hash).
+
+Ray reuses a worker process for many tasks; building the backbone and strategies again for
+each would cost more than labelling a short log, so the latest phase's are kept (one entry)."""
+
+
+def _run_on_worker(key: str, work: Work, task: Task, threads: int) -> Outcome:
+    """The remote function: one task on this worker's (cached) live objects."""
+    import torch
+
+    torch.set_num_threads(threads)
+    if key not in _WORKER_STATE:
+        _WORKER_STATE.clear()
+        setup = run_task(_Setup(work), None, Task(task.key, None))
+        if not setup.ok:
+            return setup
+        _WORKER_STATE[key] = setup.value
+    return run_task(work, _WORKER_STATE[key], task)
+
+
+@dataclass
+class _Setup(Work):
+    """The setup of ``work`` as a task of its own, so bad input there fails like any task's."""
+
+    work: Work
+
+    def setup(self) -> Any:
+        return None
+
+    def run(self, state: Any, args: Any) -> Any:
+        return self.work.setup()
+
+
+def _check_reachable(address: str) -> None:
+    """Fail in seconds, not after Ray's minute of retries, when nothing listens there."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise ConfigError(
+            f"executor.address={address}: expected auto, ray://host:port or host:port"
+        )
+    try:
+        with socket.create_connection((host, int(port)), timeout=5):
+            pass
+    except OSError as exc:
+        raise ConfigError(
+            f"executor.address={address}: no Ray cluster is reachable there ({exc}). Start one "
+            "with `ray start --head` and pass its address, or executor.address='' to run a "
+            "Ray on this machine"
+        ) from exc
+
+
+def _connect_error(address: str, exc: BaseException) -> str:
+    what = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    if "ray[client]" in what:
+        return f"executor.address={address} goes through Ray Client, not installed: {INSTALL}"
+    if address == "auto":
+        return (
+            f"executor.address=auto: no Ray cluster runs on this machine ({what}). Start one "
+            "with `ray start --head`, or pass executor.address='' to run a Ray for this job"
+        )
+    return f"executor.address={address or '(local)'}: Ray did not start or connect: {what}"
