@@ -33,8 +33,11 @@ pytest.importorskip("flint_sim", reason="the simulator records the logs (flint-s
 pytest.importorskip("flint_stego", reason="labels with every strategy (flint-stego)")
 pytest.importorskip("flint_sam3", reason="labels with every strategy (flint-sam3)")
 
+import torch  # noqa: E402
 from flint_sim.config import CameraConfig, RecordConfig, load_biome  # noqa: E402
 from flint_sim.recorder import record  # noqa: E402
+
+from flint.label.store import read_tensors  # noqa: E402
 
 HEAD_IP = "127.0.0.2"
 """Loopback, and not "127.0.0.1": Ray swaps that one for the machine's network address."""
@@ -363,3 +366,38 @@ def test_an_unreachable_address_says_so(logs: Path, tmp_path: Path, capsys: Any)
     assert "executor.address=127.0.0.1:9: no Ray cluster is reachable there" in (
         capsys.readouterr().err
     )
+
+
+ARENA = [
+    "world.size_m=70",
+    "world.terrain_cells=64",
+    "world.texture_px=512",
+    "world.trees=40",
+    "world.trail.radius_m=20",
+    "camera.width=160",
+    "camera.height=85",
+    "route_m=12",
+    "seeds=[0,1]",
+    "progress=false",
+]
+
+
+def _arena_metrics(out: Path) -> dict[str, Any]:
+    report = json.loads((out / "arena.json").read_text())
+    untimed = [
+        {k: v for k, v in r.items() if k not in ("wall_s", "perception_ms_median")}
+        for r in report["runs"]
+    ]
+    return {"heads": report["heads"], "runs": untimed, "failed": report["failed"]}
+
+
+def test_arena_runs_on_the_cluster_give_the_local_metrics(cluster: Cluster, tmp_path: Path) -> None:
+    """One task per head x seed; the cluster's runs equal the local ones to the last digit."""
+    assert cli.main(["arena", *ARENA, f"out={tmp_path / 'local'}"]) == 0
+    assert cli.main(["arena", *ARENA, f"out={tmp_path / 'ray'}", *_on(cluster)]) == 0
+    local, ray = _arena_metrics(tmp_path / "local"), _arena_metrics(tmp_path / "ray")
+    assert local == ray
+    assert len(local["runs"]) == 4 and not local["failed"]
+    for run in sorted((tmp_path / "local" / "runs").glob("*.safetensors")):
+        mine = read_tensors(tmp_path / "ray" / "runs" / run.name)[0]["track"]
+        assert torch.equal(mine, read_tensors(run)[0]["track"])

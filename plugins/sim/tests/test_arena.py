@@ -162,6 +162,9 @@ def test_identical_inputs_give_identical_metrics(tmp_path: Path) -> None:
     assert (tmp_path / "a" / "trajectories_seed1.png").stat().st_size > 10_000
     assert "random" in first.stdout and "(lower bound)" in first.stdout
     assert "min per km" in first.stdout  # the run's own timing is printed
+    again = arena(tmp_path, *args, out="a")  # a rerun finds its runs done and drives nothing
+    assert again.returncode == 0 and "2 of 2 runs already done" in again.stdout
+    assert comparable(json.loads((tmp_path / "a" / "arena.json").read_text())) == comparable(a)
     # the report shows the table and the trajectories
     page = tmp_path / "report.html"
     from flint import cli

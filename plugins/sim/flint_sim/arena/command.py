@@ -11,38 +11,29 @@ from __future__ import annotations
 import json
 import os
 import platform
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
 from tqdm import tqdm
 
-from flint.assemble import (
-    apply_process_options,
-    build_config_for,
-    build_group,
-    build_plugin,
-    top_level_options,
-)
+from flint.assemble import apply_process_options, top_level_options
 from flint.core.command import Command
 from flint.core.errors import ConfigError
 from flint.core.heads import resolve_precision
-from flint.core.interfaces import Backbone, Head
-from flint.core.ipm import GridSpec
-from flint.core.pipeline import check_heads
+from flint.executor import Task, build_executor
 from flint.io.outputs import check_writable
 from flint_sim.arena.config import (
     ROUTES,
     DriveConfig,
     DrivenCost,
     InterventionRules,
-    RouteConfig,
 )
 from flint_sim.config import CameraConfig, PhysicsConfig, WorldConfig
 
 GROUND_TRUTH, CONSTANT = "ground_truth", "constant"
-BOUND_GRID = (32, 32)
-"""Patch grid of the bounds when no head (and so no backbone) runs: DINOv3's at 512 px."""
 
 
 def _arena_camera() -> CameraConfig:
@@ -102,149 +93,98 @@ class ArenaCommand(Command):
     options: ClassVar[type | None] = ArenaOptions
 
     def run(self, cfg: Any) -> int:
+        from flint.evaluate.tasks import plain_config
         from flint_sim.arena.episode import prepare_world
         from flint_sim.arena.figures import plot_runs
-        from flint_sim.arena.metrics import KEYS, head_metrics, run_metrics, table
+        from flint_sim.arena.metrics import KEYS, head_metrics, table
+        from flint_sim.arena.tasks import ArenaWork, build_live, load_run, run_done, run_path
 
         opts: ArenaOptions = top_level_options(ArenaOptions, cfg)
         resolve_precision(opts.head_precision)
+        if opts.route not in ROUTES:
+            raise ConfigError(f"unknown route {opts.route!r}: choose one of {', '.join(ROUTES)}")
         out = check_writable(opts.out, "out")
         apply_process_options(opts.log_level, opts.threads)
-        perceptions, backbone = self._perceptions(cfg, opts)
-        planner = build_plugin(self.registry, "planner", cfg.planner)
-        setups = [
-            _setup(opts, seed, int(getattr(planner.config, "lethal", 65))) for seed in _seeds(opts)
+        executor = build_executor(cfg.get("executor"), progress=opts.progress)
+        live = build_live(self.registry, cfg, ArenaOptions)
+        seeds = [int(s) for s in opts.seeds] or [opts.seed]
+        for seed in seeds:  # every seed hosts the route, before anything drives
+            prepare_world(live.setup(seed))[0].close()
+        work = ArenaWork(plain_config(cfg), str(out), ArenaOptions, opts.progress)
+        work.bars = opts.progress and executor.in_process
+        keys = {f"{n}/seed{s}": (n, s) for s in seeds for n in live.names}
+        todo = [
+            Task(k, a)
+            for k, a in keys.items()
+            if not run_done(run_path(out, *a), work.fingerprint(live, *a))
         ]
-        for setup in setups:  # every seed hosts the route, before anything drives
-            prepare_world(setup)[0].close()
-        runs, results = [], []
-        for setup in setups:
-            for perception in perceptions:
-                result = _drive(setup, perception, planner, opts.progress)
-                results.append(result)
-                runs.append(run_metrics(result))
+        if len(todo) < len(keys):
+            print(f"arena: {len(keys) - len(todo)} of {len(keys)} runs already done in {out}")
+        with executor:
+            outcomes = executor.map(work, todo, desc="arena", state=live)
+        failed = {k: o.error for k, o in outcomes.items() if not o.ok}
+        loaded = {k: load_run(run_path(out, *a)) for k, a in keys.items() if k not in failed}
+        runs = [m for m, _ in loaded.values()]
         per_head = {
-            p.name: head_metrics(
-                [r for r in runs if r["head"] == p.name],
-                [x for res in results if res.head == p.name for x in res.percentiles],
+            name: head_metrics(
+                [m for m, r in loaded.values() if r.head == name],
+                [x for _, r in loaded.values() if r.head == name for x in r.percentiles],
             )
-            for p in perceptions
+            for name in live.names
+            if any(r.head == name for _, r in loaded.values())
         }
+        planner = live.planner
         report = {
             "world": opts.world.name,
             "route": opts.route,
             "route_m": runs[0]["route_m"] if runs else 0.0,
-            "seeds": [s.seed for s in setups],
+            "seeds": seeds,
             "keys": list(KEYS),
             "heads": per_head,
             "runs": runs,
-            "backbone": backbone.backbone_id if backbone else None,
+            "failed": failed,
+            "backbone": live.backbone.backbone_id if live.backbone else None,
             "planner": {"name": planner.name, **_config_dict(planner.config)},
             "cpu": _cpu(),
         }
         out.mkdir(parents=True, exist_ok=True)
         (out / "arena.json").write_text(json.dumps(report, indent=2))
-        for setup in setups:
-            mine = [r for r in results if r.seed == setup.seed]
-            plot_runs(mine, out / f"trajectories_seed{setup.seed}.png")
+        for seed in seeds:
+            mine = [r for _, r in loaded.values() if r.seed == seed]
+            if mine:
+                plot_runs(mine, out / f"trajectories_seed{seed}.png")
         print(table(per_head))
         for r in runs:
             print(_timing(r))
+        for key, message in failed.items():
+            print(f"FAILED {key}: {message}")
         print(f"CPU: {report['cpu']}, {os.cpu_count()} cores as seen by this process")
         print(f"arena: {out / 'arena.json'}")
-        return 0
-
-    def _perceptions(self, cfg: Any, opts: ArenaOptions) -> tuple[list[Any], Backbone | None]:
-        from flint_sim.arena.perception import (
-            BOUNDS,
-            ConstantPerception,
-            GroundTruthPerception,
-            HeadPerception,
-            Perception,
-        )
-
-        grid = build_config_for(GridSpec, cfg.costmap)
-        if grid.frame != "odom":
-            raise ConfigError("flint arena fuses odom costmaps: leave costmap.frame=odom")
-        unknown = sorted(set(opts.baselines) - set(BOUNDS))
-        if unknown:
-            raise ConfigError(
-                f"unknown baselines {unknown}: choose from {sorted(BOUNDS)} (or baselines=[])"
-            )
-        heads: dict[str, Head] = dict(build_group(self.registry, "head", cfg))
-        backbone: Backbone | None = None
-        if opts.heads or heads:
-            backbone = build_plugin(self.registry, "backbone", cfg.backbone)
-            from flint.plugins.commands.evaluate import load_heads
-
-            heads.update(load_heads(list(opts.heads), backbone) if opts.heads else {})
-            check_heads(backbone, heads)
-        if not heads and not opts.baselines:
-            raise ConfigError("nothing to drive: pass heads=[<name or checkpoint>,...]")
-        perceptions: list[Perception] = [
-            HeadPerception(n, backbone, h, grid, opts.head_precision)  # type: ignore[arg-type]
-            for n, h in heads.items()
-        ]
-        shape = backbone.grid_shape if backbone is not None else BOUND_GRID
-        for name in opts.baselines:
-            cls = GroundTruthPerception if name == GROUND_TRUTH else ConstantPerception
-            perceptions.append(cls(name, grid, shape))
-        return perceptions, backbone
+        return 1 if failed else 0
 
 
-def _seeds(opts: ArenaOptions) -> list[int]:
-    return [int(s) for s in opts.seeds] or [opts.seed]
-
-
-def _setup(opts: ArenaOptions, seed: int, lethal: int) -> Any:
-    from flint_sim.arena.episode import EpisodeSetup
-
-    if opts.route not in ROUTES:
-        raise ConfigError(f"unknown route {opts.route!r}: choose one of {', '.join(ROUTES)}")
-    route = RouteConfig(opts.route, opts.route_m, opts.waypoint_spacing_m, _points(opts.waypoints))
-    return EpisodeSetup(
-        opts.world,
-        seed,
-        route,
-        opts.camera,
-        opts.physics,
-        opts.drive,
-        opts.rules,
-        opts.driven_cost,
-        lethal,
-    )
-
-
-def _points(waypoints: list[Any]) -> list[list[float]]:
-    try:
-        points = [[float(x), float(y)] for x, y in waypoints]
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"waypoints must be [[x, y], ...] in metres, got {waypoints!r}") from exc
-    return points
-
-
-def _drive(setup: Any, perception: Any, planner: Any, progress: bool) -> Any:
-    from flint_sim.arena.episode import Episode
-
+@contextmanager
+def progress_bar(desc: str, enabled: bool) -> Iterator[Callable[[float, int, float], None]]:
+    """A bar of route metres for one run; yields the episode's progress callback."""
     bar = tqdm(
         total=0,
-        desc=f"{perception.name} seed {setup.seed}",
+        desc=desc,
         unit="m",
-        disable=not progress,
+        disable=not enabled,
         bar_format="{desc}: {n:.0f}/{total:.0f} m |{bar}| {elapsed}<{remaining} {postfix}",
     )
+    state = {"total": 0.0}
 
-    def advance(route_s: float, interventions: int) -> None:
-        if bar.total != episode.route_length:
-            bar.total = episode.route_length
+    def advance(route_s: float, interventions: int, route_m: float) -> None:
+        if route_m and state["total"] != route_m:
+            bar.total = state["total"] = route_m
         step = max(route_s - bar.n, 0.0)
         if step >= 1.0:
             bar.update(step)
             bar.set_postfix_str(f"interventions {interventions}")
 
-    episode = Episode(setup, perception, planner, advance)
     try:
-        return episode.run()
+        yield advance
     finally:
         bar.close()
 

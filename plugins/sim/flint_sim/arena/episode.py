@@ -108,7 +108,7 @@ class Episode:
         setup: EpisodeSetup,
         perception: Perception,
         planner: Planner,
-        progress: Callable[[float, int], None] | None = None,
+        progress: Callable[[float, int, float], None] | None = None,
     ) -> None:
         self.setup, self.perception, self.planner = setup, perception, planner
         self.progress = progress
@@ -126,7 +126,6 @@ class Episode:
         self.s = self.best_s = self.best_t = 0.0
         self.stretch = 0
         self.manual_m = 0.0
-        self.route_length = 0.0
 
     # --- the run ---------------------------------------------------------------------------
 
@@ -135,7 +134,6 @@ class Episode:
         sim, route, truth = prepare_world(self.setup)
         self.sim, self.route, self.truth = sim, route, truth
         self.perception.bind(truth)
-        self.route_length = route.length
         self.rolling = RollingCostmap(
             self.setup.drive.window_m,
             self.perception.grid.resolution,
@@ -227,7 +225,7 @@ class Episode:
         self.rows += 1
         self.s, off = self.route.project(xy, self.s)
         if self.progress is not None:
-            self.progress(self.s, len(self.interventions))
+            self.progress(self.s, len(self.interventions), self.route.length)
         if self.s >= self.route.length - self.setup.drive.finish_m:
             return True
         if self.s > self.best_s + self.setup.rules.progress_m:

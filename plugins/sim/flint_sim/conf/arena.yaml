@@ -6,6 +6,7 @@ defaults:
   - backbone: efficientnet_lite0
   - costmap: default
   - planner: mcp
+  - executor: local
   - _self_
 
 # Heads may also be added the way flint run takes them: +head=<name>.
