@@ -180,20 +180,6 @@ def build_report(
     return render(sections, title)
 
 
-ARENA_COLUMNS = [
-    "role",
-    "distance_m",
-    "autonomy_pct",
-    "longest_stretch_m",
-    "longest_stretch_s",
-    "interventions",
-    "major",
-    "minor",
-    "driven_cost_percentile",
-    "completed",
-]
-
-
 def arena_section(arena: Path) -> str:
     """The arena's table (like the paper's Table III) and its trajectory pictures."""
     report = json.loads((arena / "arena.json").read_text())
@@ -205,7 +191,7 @@ def arena_section(arena: Path) -> str:
         " Same world, route and seeds for every head; ground_truth and constant are the upper "
         "and lower bounds. Major: the head called the hazard traversable.</p>"
     )
-    content += table(report["heads"], ARENA_COLUMNS, "head")
+    content += table(report["heads"], ["role", *report["keys"], "completed"], "head")
     for fig in sorted(arena.glob("trajectories_seed*.png")):
         content += _img(fig, f"arena trajectories, {fig.stem.split('_')[-1]}")
     return content
