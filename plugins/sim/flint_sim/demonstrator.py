@@ -39,12 +39,20 @@ GUARD_S = 0.8
 GUARD_MARGIN_M = 0.12
 """The guard's footprint is this much larger on every side (the robot's momentum)."""
 STANDING_TICKS = 10
-"""After this many ticks standing, the detour is given up and the guard drops its margin."""
+"""After this many ticks standing, the detour is given up (on the trail: a way on is planned)
+and the guard drops its margin."""
 HEADING_GAIN = 2.0
 """Yaw rate per radian of heading error towards the detour path's look-ahead point."""
 """Furthest the driver lets itself drift from a detour path before planning anew."""
 DETOUR_RUNUP_M = 2.5
 """A detour leaves from the trail this far ahead, so it starts in the robot's heading."""
+DETOUR_RETRY_S = 3.0
+"""After a detour found no way, the driver tries again this much later."""
+DETOUR_SEARCH_M = 12.0
+"""How far along the trail a detour looks for a place wide enough to leave or rejoin it."""
+ROOM_AHEAD_M = 3.0
+"""The driver keeps the lateral room of this much trail ahead (hazards at the edge)."""
+ROOM_STEP_M = 0.05
 _TRAVERSABLE = lut("traversable") == TRAVERSABLE
 
 
@@ -88,6 +96,8 @@ class Demonstrator:
     ) -> None:
         self.layout, self.cfg, self.rng, self.dt = layout, cfg, rng, dt
         self.trail = layout.trail
+        self.room = _side_room(layout)
+        """(N, 2) drivable ground beside each trail point: metres to the left, to the right."""
         self.planner = DetourPlanner(layout, obstacles, HALF_DIAGONAL_M, cfg.clearance_m)
         self.rescue = self.planner.with_margin(HALF_DIAGONAL_M)
         """Tighter grid (no clearance) to get back when the detour grid has no way."""
@@ -120,12 +130,20 @@ class Demonstrator:
         return float(self.rng.exponential(1 / rate)) if rate > 0 else np.inf
 
     def _start_detour(self, xy: np.ndarray, i: int) -> None:
-        """Plan a detour from ``xy`` (nearest trail point ``i``): through the first drivable
-        waypoint to the side, in a random order of sides and distances; none if all are blocked."""
-        self.next_detour = self.t + self._draw_detour_wait()
+        """Plan a detour from ``xy`` (nearest trail point ``i``): from the first trail point
+        ahead where the trail is wide enough to leave, through the first drivable waypoint to the
+        side (a random order of sides and distances; a leg that finds no way with the clearance
+        tried on the tight grid), back to the first such point about the drawn length on. When nothing is reachable (hazards lining the trail, say) it tries again
+        ``DETOUR_RETRY_S`` later, not a whole drawn wait later."""
+        self.next_detour = self.t + DETOUR_RETRY_S
         n = len(self.trail.points)
+        anchor = self._free_trail_point(i + round(DETOUR_RUNUP_M / TRAIL_SPACING_M))
+        if anchor is None:
+            return
         length = draw(self.rng, self.cfg.detour_length_m)
-        j = (i + round(length / TRAIL_SPACING_M)) % n
+        end = self._free_trail_point(anchor + round(length / TRAIL_SPACING_M))
+        if end is None:
+            return
         lo, hi = self.cfg.detour_offset_m
         candidates = [
             (frac, side, off)
@@ -135,29 +153,41 @@ class Demonstrator:
         ]
         for k in self.rng.permutation(len(candidates)):
             frac, side, off = candidates[k]
-            mid = (i + round(frac * length / TRAIL_SPACING_M)) % n
+            mid = (anchor + round(frac * length / TRAIL_SPACING_M)) % n
             tangent = self.trail.tangent(mid)
             normal = np.array([-tangent[1], tangent[0]])
             via = self.trail.points[mid] + side * (self.trail.half_width[mid] + off) * normal
             if not self.planner.free(via):
                 continue
-            anchor = self.trail.points[(i + round(DETOUR_RUNUP_M / TRAIL_SPACING_M)) % n]
-            path = self.planner.plan([xy, anchor, via, self.trail.points[j]])
+            waypoints = [xy, self.trail.points[anchor], via, self.trail.points[end]]
+            path = self.planner.plan(waypoints, fallback=self.rescue)
             if path is not None and len(path) > 4:
                 self.path, self.path_index = path, 0
                 self.detours += 1
+                self.next_detour = self.t + self._draw_detour_wait()
                 return
 
+    def _free_trail_point(self, start: int) -> int | None:
+        """The first trail point from index ``start`` on (within ``DETOUR_SEARCH_M``) where the
+        robot fits (the tight grid is free): a detour's legs along the trail may use that grid
+        where a hazard eating into the trail's side leaves no room for the clearance."""
+        n = len(self.trail.points)
+        for k in range(start, start + round(DETOUR_SEARCH_M / TRAIL_SPACING_M)):
+            if self.rescue.free(self.trail.points[k % n]):
+                return k % n
+        return None
+
     def _rejoin(self, xy: np.ndarray, i: int) -> None:
-        """Off the plan: a new path to the trail a few metres ahead, on the tighter grid if the
-        detour grid has none (the trail-following pursuit would cut across anything)."""
+        """Off the plan: a new path to the trail a few metres ahead (the first point there where
+        the robot fits), on the tighter grid if the detour grid has none (the trail-following
+        pursuit would cut across anything)."""
         self.rejoins += 1
         self.path_index = 0
         n = len(self.trail.points)
+        goals = [self._free_trail_point(i + round(m / TRAIL_SPACING_M)) for m in REJOIN_AHEAD_M]
         for planner in (self.planner, self.rescue):
-            for ahead_m in REJOIN_AHEAD_M:
-                goal = self.trail.points[(i + round(ahead_m / TRAIL_SPACING_M)) % n]
-                self.path = planner.plan([xy, goal])
+            for goal in dict.fromkeys(g for g in goals if g is not None):
+                self.path = planner.plan([xy, self.trail.points[goal % n]])
                 if self.path is not None:
                     return
 
@@ -189,6 +219,20 @@ class Demonstrator:
         )
         return max(0.0, float(limit))
 
+    def offset_bounds(self, i: int) -> tuple[float, float]:
+        """(right, left) limits of the lateral offset at trail point ``i``: the trail surface's
+        (:meth:`max_offset`), narrowed over the next ``ROOM_AHEAD_M`` where a hazard eats into a
+        side, so the driver keeps to the clear side of a puddle at the edge as a person does."""
+        n = len(self.trail.points)
+        ahead = self.room[(i + np.arange(round(ROOM_AHEAD_M / TRAIL_SPACING_M))) % n].min(axis=0)
+        keep = self.cfg.margin_m + HALF_DIAGONAL_M
+        bound = self.max_offset(i)
+        left, right = min(bound, ahead[0] - keep), min(bound, ahead[1] - keep)
+        if left < -right:  # narrower than the chassis with its margin: the middle of what's there
+            mid = 0.5 * (left - right)
+            return mid, mid
+        return -right, left
+
     def _update_noise(self, i: int) -> None:
         cfg, dt = self.cfg, self.dt
         tau = max(cfg.lateral_tau_s, dt)
@@ -196,8 +240,8 @@ class Demonstrator:
             -self.offset * dt / tau
             + cfg.lateral_sigma_m * np.sqrt(2 * dt / tau) * self.rng.normal()
         )
-        bound = self.max_offset(i)
-        self.offset = float(np.clip(self.offset, -bound, bound))
+        low, high = self.offset_bounds(i)
+        self.offset = float(np.clip(self.offset, low, high))
         self.steer_noise += (
             -self.steer_noise * dt / 1.0 + cfg.steer_noise * np.sqrt(2 * dt) * self.rng.normal()
         )
@@ -264,7 +308,8 @@ class Demonstrator:
         for k, option in enumerate(options):
             if k == len(options) - 1 or self._footprint_clear(xy, yaw, option, margin):
                 self.guarded += k > 0
-                self.standing = self.standing + 1 if k == len(options) - 1 else 0
+                # turning on the spot is no way on either: it counts as standing
+                self.standing = self.standing + 1 if k >= 2 else 0
                 if k > 0:
                     self.v = option.v
                 return option
@@ -292,6 +337,9 @@ class Demonstrator:
         if self.standing >= STANDING_TICKS and self.path is not None:
             self.path = None  # the guard keeps stopping this detour: give it up
             self.offset = 0.0
+        elif self.standing >= STANDING_TICKS and self.path is None:
+            self._rejoin(xy, i)  # stuck on the trail (between hazards at a bend): a way on
+            self.standing = 0
         if self.path is None and self._off_trail(xy):
             self._rejoin(xy, i)
             if self.path is None:
@@ -337,3 +385,20 @@ def _pursuit(xy: np.ndarray, yaw: float, goal: np.ndarray, v: float) -> float:
     local_y = -np.sin(yaw) * d[0] + np.cos(yaw) * d[1]
     dist2 = max(float(d @ d), 1e-6)
     return 2.0 * max(v, 0.3) * local_y / dist2
+
+
+def _side_room(layout: Layout) -> np.ndarray:
+    """(N, 2) metres of traversable ground from each trail point along its normal, to the left
+    and to the right (up to the trail's half width plus a metre), at ``ROOM_STEP_M``."""
+    trail = layout.trail
+    n = len(trail.points)
+    tangent = trail.tangent(np.arange(n))
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
+    steps = np.arange(0.0, float(trail.half_width.max()) + 1.0, ROOM_STEP_M)
+    room = np.empty((n, 2))
+    for k, side in enumerate((1.0, -1.0)):
+        xy = trail.points[:, None, :] + side * steps[None, :, None] * normal[:, None, :]
+        bad = ~_TRAVERSABLE[layout.material_at(xy)]
+        first = np.where(bad.any(axis=1), bad.argmax(axis=1), len(steps))
+        room[:, k] = steps[np.minimum(first, len(steps) - 1)]
+    return room

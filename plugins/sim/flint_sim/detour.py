@@ -87,12 +87,17 @@ class DetourPlanner:
         r, c = self.cell_of(xy)
         return not self.blocked[r, c]
 
-    def plan(self, waypoints: Sequence[np.ndarray]) -> np.ndarray | None:
+    def plan(
+        self, waypoints: Sequence[np.ndarray], fallback: DetourPlanner | None = None
+    ) -> np.ndarray | None:
         """(N, 2) world path through ``waypoints`` in order, spaced like the trail's points, or
-        None when a leg is blocked (or a waypoint lies on blocked ground)."""
+        None when a leg is blocked (or a waypoint lies on blocked ground) here and on the
+        ``fallback`` planner's grid (a tighter margin, for legs along a narrowed trail)."""
         legs: list[np.ndarray] = []
         for a, b in itertools.pairwise(waypoints):
             leg = self._leg(np.asarray(a), np.asarray(b))
+            if leg is None and fallback is not None:
+                leg = fallback._leg(np.asarray(a), np.asarray(b))
             if leg is None:
                 return None
             legs.append(leg if not legs else leg[1:])

@@ -21,7 +21,7 @@ from flint_sim.noise import draw, fbm
 from flint_sim.ontology import CLASSES, GROUND, TRAVERSABLE, by_name
 
 TRAIL_SPACING_M = 0.25
-TRAIL_CLEAR_M = 1.0
+TRAIL_CLEAR_M = 1.25
 """Half width around the centre line that edge hazards never cover (the Husky fits in it)."""
 
 
@@ -200,13 +200,14 @@ def _hazard_kinds(cfg: WorldConfig) -> list[int]:
         [by_name("water").id] * cfg.puddles
         + [by_name("mud").id] * cfg.mud_patches
         + [by_name("rubble").id] * cfg.rubble_patches
+        + [by_name("tall_grass").id] * cfg.tall_grass_patches
     )
 
 
 def _paint_patches(
     material: np.ndarray, cfg: WorldConfig, trail: Trail, rng: np.random.Generator
 ) -> np.ndarray:
-    """Noisy discs of water, mud and rubble beside the trail: most clear of the verge, a share
+    """Noisy discs of water, mud, rubble and tall grass beside the trail: most clear of the verge, a share
     (``edge_hazards``) at the trail's edge where a planner meets them. Returns a (M, M) bool map
     of the edge patches, whose texels on the trail's drivable middle are restored afterwards."""
     texel = cfg.size_m / material.shape[0]

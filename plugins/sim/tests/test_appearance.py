@@ -48,21 +48,24 @@ def test_two_seeds_of_one_biome_paint_different_material_colours(layout) -> None
     assert all(np.array_equal(a[c], same[c]) for c in a), "equal seeds paint equal textures"
 
 
-def test_one_material_has_several_looks_within_a_world(layout) -> None:
-    """Regions of one material differ in colour much more than with a single, fixed look."""
-    world, lay = layout
+def test_one_material_has_several_looks_within_a_world(world_factory) -> None:
+    """Regions of one material differ in colour much more than with a single, fixed look (over
+    three layouts: one small world has only a few regions of each material)."""
+    world = world_factory()
     plain = {
         n: dataclasses.replace(
             s, looks=1, world_hsv_jitter=[0, 0, 0], look_hsv_jitter=[0, 0, 0], lookalike_prob=0
         )
         for n, s in world.palette.items()
     }
-    spreads = {}
-    for name, palette in (("looks", world.palette), ("plain", plain)):
-        w = dataclasses.replace(world, palette=palette)
-        rgb = paint_terrain(lay, w, np.random.default_rng(3)).astype(float)
-        spreads[name] = _region_spread(rgb, lay)
-    assert spreads["looks"] > 1.25 * spreads["plain"], spreads
+    spreads: dict[str, list[float]] = {"looks": [], "plain": []}
+    for seed in range(3):
+        lay = generate_layout(world, np.random.default_rng(seed))
+        for name, palette in (("looks", world.palette), ("plain", plain)):
+            w = dataclasses.replace(world, palette=palette)
+            rgb = paint_terrain(lay, w, np.random.default_rng(3)).astype(float)
+            spreads[name].append(_region_spread(rgb, lay))
+    assert np.mean(spreads["looks"]) > 1.25 * np.mean(spreads["plain"]), spreads
 
 
 def test_looks_are_assigned_per_region_and_patch(layout) -> None:

@@ -48,7 +48,7 @@ CAMERA = CameraConfig(width=160, height=85, rate_hz=2.0)
 
 def setup(seed: int = SEED, route_m: float = ROUTE_M) -> EpisodeSetup:
     return EpisodeSetup(
-        small_world(),
+        small_world(edge_hazards=0.8),  # most hazards at the trail's edge, where a route meets them
         seed,
         RouteConfig(length_m=route_m),
         CAMERA,

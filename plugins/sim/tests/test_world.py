@@ -97,3 +97,27 @@ def test_unknown_biome_lists_the_shipped_ones() -> None:
 def test_non_traversable_trail_is_rejected(world_factory) -> None:
     with pytest.raises(ConfigError, match="traversable"):
         _layout(world_factory(trail={"radius_m": 20.0, "material": "mud"}))
+
+
+def test_tall_grass_patches_line_the_trail(world_factory) -> None:
+    """Tall-grass patches (on top of the background's, which the verge keeps back) put tall
+    grass at the trail's edge, by the local half width plus the verge."""
+    tall = by_name("tall_grass").id
+
+    def at_edge(**kw: float) -> int:
+        world = world_factory(**kw)
+        lay = _layout(world)
+        iy, ix = np.indices(lay.material.shape)
+        centres = lay.texel_centres(iy.ravel(), ix.ravel())
+        nearest = np.array(
+            [lay.trail.nearest(c, None, len(lay.trail.points)) for c in centres[::97]]
+        )
+        local = lay.trail.half_width[nearest] + world.trail.verge_m
+        near = lay.trail_distance.ravel()[::97] < local
+        return int((lay.material.ravel()[::97][near] == tall).sum())
+
+    without, with_patches = (
+        at_edge(tall_grass_patches=0, edge_hazards=1.0),
+        at_edge(tall_grass_patches=12, edge_hazards=1.0),
+    )
+    assert with_patches > 2 * without + 20, (without, with_patches)

@@ -4,8 +4,9 @@
 name: meadow
 ground: {short_grass: 0.5, tall_grass: 0.45, gravel: 0.05, sparse_grass: 0.4}
 ground_feature_m: 14.0
-puddles: 12
-mud_patches: 8
+puddles: 16
+mud_patches: 12
+tall_grass_patches: 16
 trees: 45
 bushes: 90
 rocks: 20
