@@ -34,6 +34,7 @@ HALF_DIAGONAL_M = 0.5 * float(np.hypot(*FOOTPRINT_M))
 REJOIN_AHEAD_M = (4.0, 8.0, 12.0, 2.0, 16.0)
 """Trail points (metres ahead of the nearest) tried in turn as the goal of a way back."""
 MAX_DEVIATION_M = 0.35
+"""Furthest the driver lets itself drift from a detour path before planning anew."""
 GUARD_S = 0.8
 """How far ahead the footprint guard checks each command."""
 GUARD_MARGIN_M = 0.12
@@ -43,7 +44,6 @@ STANDING_TICKS = 10
 and the guard drops its margin."""
 HEADING_GAIN = 2.0
 """Yaw rate per radian of heading error towards the detour path's look-ahead point."""
-"""Furthest the driver lets itself drift from a detour path before planning anew."""
 DETOUR_RUNUP_M = 2.5
 """A detour leaves from the trail this far ahead, so it starts in the robot's heading."""
 DETOUR_RETRY_S = 3.0
@@ -53,6 +53,7 @@ DETOUR_SEARCH_M = 12.0
 ROOM_AHEAD_M = 3.0
 """The driver keeps the lateral room of this much trail ahead (hazards at the edge)."""
 ROOM_STEP_M = 0.05
+"""Step along a trail point's normal when measuring that room."""
 _TRAVERSABLE = lut("traversable") == TRAVERSABLE
 
 
