@@ -41,12 +41,7 @@ GUARD_MARGIN_M = 0.12
 """The guard's footprint is this much larger on every side (the robot's momentum)."""
 STANDING_TICKS = 10
 """After this many ticks standing, the detour is given up (on the trail: a way on is planned)
-and the guard's margin shrinks to ``STUCK_MARGIN_M``."""
-REVERSE_MPS = 0.25
-"""How fast the driver backs up once the guard has held it ``STANDING_TICKS``."""
-STUCK_MARGIN_M = 0.05
-"""The guard's margin once the robot has stood ``STANDING_TICKS`` (never none: a corner turning
-on the spot sweeps between the rollout's samples)."""
+and the guard drops its margin."""
 HEADING_GAIN = 2.0
 """Yaw rate per radian of heading error towards the detour path's look-ahead point."""
 DETOUR_RUNUP_M = 2.5
@@ -306,23 +301,18 @@ class Demonstrator:
 
     def _guarded(self, xy: np.ndarray, yaw: float, cmd: Command) -> Command:
         """The last line of the guarantee: the first of the command, a slower one, a turn on
-        the spot either way, backing up (once held ``STANDING_TICKS``) or standing still whose
-        footprint stays on traversable ground over the next ``GUARD_S`` (counted in ``guarded``
-        when it is not the command itself)."""
+        the spot either way or standing still whose footprint stays on traversable ground over
+        the next ``GUARD_S`` (counted in ``guarded`` when it is not the command itself)."""
         options = [cmd, Command(cmd.v * 0.5, cmd.omega), Command(0.0, cmd.omega)]
-        options += [Command(0.0, -cmd.omega)]
-        stuck = self.standing >= STANDING_TICKS
-        if stuck:  # held too long: back up slowly (away from what it faces), then try again
-            options += [Command(-REVERSE_MPS, 0.0)]
-        options += [Command(0.0, 0.0)]
-        margin = STUCK_MARGIN_M if stuck else GUARD_MARGIN_M
+        options += [Command(0.0, -cmd.omega), Command(0.0, 0.0)]
+        margin = GUARD_MARGIN_M if self.standing < STANDING_TICKS else 0.0
         for k, option in enumerate(options):
             if k == len(options) - 1 or self._footprint_clear(xy, yaw, option, margin):
                 self.guarded += k > 0
                 # turning on the spot is no way on either: it counts as standing
                 self.standing = self.standing + 1 if k >= 2 else 0
                 if k > 0:
-                    self.v = max(option.v, 0.0)
+                    self.v = option.v
                 return option
         return options[-1]
 
