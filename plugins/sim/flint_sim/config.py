@@ -148,15 +148,16 @@ class WorldConfig:
     rubble_patches: int = 8
     """Rubble patches (non-traversable, gravel-like) beside the trail."""
     tall_grass_patches: int = 10
-    """Tall-grass patches beside the trail (on top of the background's tall grass, which
-    never reaches the verge): with ``edge_hazards`` some line the trail's edge."""
+    """Tall-grass patches beside the trail, on top of the background's tall grass (which the
+    verge mostly keeps back): with ``edge_hazards`` some line the trail's edge."""
     edge_hazards: float = 0.5
-    """Share of the water, mud, rubble and tall-grass patches placed at the trail's edge (eating into the
-    verge and the trail's side, the centre line kept drivable) instead of beyond the verge."""
+    """Share of the water, mud, rubble and tall-grass patches placed at the trail's edge (eating
+    into the verge and the trail's side, the centre line kept drivable) instead of beyond the
+    verge."""
     relief_range_m: list[float] = field(default_factory=lambda: [0.5, 1.0])
     """Per-log range of the terrain's ``relief_m`` (flat to hilly); empty = ``relief_m``."""
     patch_radius_m: list[float] = field(default_factory=lambda: [1.0, 3.0])
-    """Radius range of water and mud patches."""
+    """Radius range of the water, mud, rubble and tall-grass patches."""
     trees: int = 200
     bushes: int = 120
     rocks: int = 40

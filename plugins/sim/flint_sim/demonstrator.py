@@ -134,8 +134,9 @@ class Demonstrator:
         """Plan a detour from ``xy`` (nearest trail point ``i``): from the first trail point
         ahead where the trail is wide enough to leave, through the first drivable waypoint to the
         side (a random order of sides and distances; a leg that finds no way with the clearance
-        tried on the tight grid), back to the first such point about the drawn length on. When nothing is reachable (hazards lining the trail, say) it tries again
-        ``DETOUR_RETRY_S`` later, not a whole drawn wait later."""
+        tried on the tight grid), back to the first such point about the drawn length on. When
+        nothing is reachable (hazards lining the trail, say) it tries again ``DETOUR_RETRY_S``
+        later, not a whole drawn wait later."""
         self.next_detour = self.t + DETOUR_RETRY_S
         n = len(self.trail.points)
         anchor = self._free_trail_point(i + round(DETOUR_RUNUP_M / TRAIL_SPACING_M))
@@ -184,11 +185,10 @@ class Demonstrator:
         pursuit would cut across anything)."""
         self.rejoins += 1
         self.path_index = 0
-        n = len(self.trail.points)
         goals = [self._free_trail_point(i + round(m / TRAIL_SPACING_M)) for m in REJOIN_AHEAD_M]
         for planner in (self.planner, self.rescue):
             for goal in dict.fromkeys(g for g in goals if g is not None):
-                self.path = planner.plan([xy, self.trail.points[goal % n]])
+                self.path = planner.plan([xy, self.trail.points[goal]])
                 if self.path is not None:
                     return
 
@@ -400,6 +400,5 @@ def _side_room(layout: Layout) -> np.ndarray:
     for k, side in enumerate((1.0, -1.0)):
         xy = trail.points[:, None, :] + side * steps[None, :, None] * normal[:, None, :]
         bad = ~_TRAVERSABLE[layout.material_at(xy)]
-        first = np.where(bad.any(axis=1), bad.argmax(axis=1), len(steps))
-        room[:, k] = steps[np.minimum(first, len(steps) - 1)]
+        room[:, k] = np.where(bad.any(axis=1), steps[bad.argmax(axis=1)], steps[-1])
     return room

@@ -207,8 +207,8 @@ def _hazard_kinds(cfg: WorldConfig) -> list[int]:
 def _paint_patches(
     material: np.ndarray, cfg: WorldConfig, trail: Trail, rng: np.random.Generator
 ) -> np.ndarray:
-    """Noisy discs of water, mud, rubble and tall grass beside the trail: most clear of the verge, a share
-    (``edge_hazards``) at the trail's edge where a planner meets them. Returns a (M, M) bool map
+    """Noisy discs of water, mud, rubble and tall grass beside the trail: most clear of the
+    verge, a share (``edge_hazards``) at the trail's edge where a planner meets them. Returns a (M, M) bool map
     of the edge patches, whose texels on the trail's drivable middle are restored afterwards."""
     texel = cfg.size_m / material.shape[0]
     edge = np.zeros(material.shape, bool)

@@ -100,8 +100,8 @@ def test_non_traversable_trail_is_rejected(world_factory) -> None:
 
 
 def test_tall_grass_patches_line_the_trail(world_factory) -> None:
-    """Tall-grass patches (on top of the background's, which the verge keeps back) put tall
-    grass at the trail's edge, by the local half width plus the verge."""
+    """Tall-grass patches (on top of the background's, which the verge mostly keeps back) put
+    tall grass within the local half width plus the verge of the trail: more than twice as much."""
     tall = by_name("tall_grass").id
 
     def at_edge(**kw: float) -> int:

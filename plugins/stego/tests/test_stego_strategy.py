@@ -174,9 +174,10 @@ where the fit takes 45-52 s (147-153 GFLOP/s measured there)."""
 
 
 @contextlib.contextmanager
-def one_thread() -> Iterator[None]:
+def torch_threads(n: int) -> Iterator[None]:
+    """Torch on ``n`` threads inside the block, as many as before after it."""
     threads = torch.get_num_threads()
-    torch.set_num_threads(1)
+    torch.set_num_threads(n)
     try:
         yield
     finally:
@@ -196,9 +197,7 @@ def test_fit_and_label_time_at_full_size(
     it is; a slower machine prints its figures and skips the judgement, saying why."""
     scene = scene_maker(508, 500, dim=472, noise=1.5)
     strategy = StegoStrategy()
-    threads = torch.get_num_threads()
-    torch.set_num_threads(2)
-    try:
+    with torch_threads(2):
         start, cpu = time.perf_counter(), time.process_time()
         strategy.fit(scene.fit_sample)
         wall, cpu = time.perf_counter() - start, time.process_time() - cpu
@@ -207,8 +206,6 @@ def test_fit_and_label_time_at_full_size(
             start = time.perf_counter()
             strategy.label(sample)
             label_s.append(time.perf_counter() - start)
-    finally:
-        torch.set_num_threads(threads)
     load = os.getloadavg()[0]
     with capsys.disabled():
         print(
@@ -221,7 +218,7 @@ def test_fit_and_label_time_at_full_size(
     assert shares["road pos"] >= 0.8 and shares["sky neg"] >= 0.9, shares
     if load > (os.cpu_count() or 1):
         pytest.skip(f"fit took {wall:.1f} s on an overloaded machine (load {load:.1f}): not judged")
-    with one_thread():
+    with torch_threads(1):
         rate = matmul_gflops(1024, repeats=5)
     budget = 60.0 * max(1.0, REFERENCE_GFLOPS / rate)
     with capsys.disabled():
