@@ -15,6 +15,7 @@ option gets one made from its schema (``sink=recording`` works for any registere
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import importlib.resources
 import re
@@ -38,6 +39,8 @@ from flint.executor import EXECUTORS
 CORE_SEARCH_PATH = "pkg://flint.conf"
 SCHEMA_GROUP = "schema"
 """ConfigStore group of the schemas made from dataclasses (``schema/sink/mcap``)."""
+MISSING_VALUE = "???"
+"""OmegaConf's mark of a value that must be given."""
 FROM_SCHEMA = "(from its dataclass)"
 """The 'search path' of a group option made from a plugin's Config, for listings."""
 CORE_OPTIONS: dict[tuple[str, str], type] = {
@@ -100,10 +103,37 @@ def _schema_options(
 
 
 def dataclass_defaults(cls: type) -> dict[str, Any]:
-    """A dataclass's fields and defaults as a plain dict (``'???'`` where one is required)."""
-    raw = OmegaConf.to_container(OmegaConf.structured(cls), resolve=False)
-    assert isinstance(raw, dict)
-    return {str(k): v for k, v in raw.items()}
+    """A dataclass's fields and defaults as a plain dict (``'???'`` where one is required).
+
+    The same dict as ``OmegaConf.to_container(OmegaConf.structured(cls), resolve=False)``
+    (tested on every registered config), read straight off the dataclass: OmegaConf's way
+    costs ~10 ms a class, and every command stores about a hundred of them before composing.
+    """
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        if f.default is not dataclasses.MISSING:
+            value: Any = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            value = f.default_factory()
+        else:
+            value = MISSING_VALUE
+        out[f.name] = _plain(value)
+    return out
+
+
+def _plain(value: Any) -> Any:
+    """A default as OmegaConf's container would hold it: dataclasses as dicts, tuples as lists."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value) if f.init}
+    if dataclasses.is_dataclass(value):
+        return dataclass_defaults(value)
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
 
 
 def store_schemas(registry: Registry) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ import yaml
 from omegaconf import OmegaConf
 
 from flint.config import (
+    CORE_OPTIONS,
     FROM_SCHEMA,
     compose_config,
     config_groups,
@@ -18,7 +20,7 @@ from flint.config import (
     yaml_groups,
 )
 from flint.core.ipm import GridSpec
-from flint.core.kinds import GROUP_KINDS
+from flint.core.kinds import GROUP_KINDS, KINDS
 from flint.core.registry import Registry
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
@@ -118,3 +120,55 @@ def test_run_config_composes_with_sinks(sinks: str) -> None:
     assert set(cfg.sink) == set(sinks.strip("[]").split(","))
     assert cfg.head.mlp.name == "mlp"
     assert cfg.backbone.name == "efficientnet_lite0"
+
+
+def _every_config_dataclass() -> list[tuple[str, type]]:
+    reg = Registry.load()
+    found = [
+        (f"{kind.name}/{name}", reg.get(kind.name, name).Config)
+        for kind in KINDS
+        if kind.group
+        for name in reg.names(kind.name)
+    ]
+    found += [
+        (f"command/{name}", reg.command(name).options)
+        for name in reg.names("command")
+        if reg.command(name).options is not None
+    ]
+    found += [(f"{g}/{o}", cls) for (g, o), cls in CORE_OPTIONS.items()]
+    return found
+
+
+def test_dataclass_defaults_equal_what_omegaconf_makes_of_every_registered_config() -> None:
+    """The fast reading of a Config's defaults gives OmegaConf's own container, for every
+    plugin, command and core option installed (nested dataclasses, factories, required)."""
+    configs = _every_config_dataclass()
+    assert len(configs) > 30
+    for label, cls in configs:
+        expected = OmegaConf.to_container(OmegaConf.structured(cls), resolve=False)
+        assert dataclass_defaults(cls) == expected, label
+
+
+@dataclass
+class _Inner:
+    size: tuple[int, int] = (2, 3)
+
+
+@dataclass
+class _Outer:
+    need: str
+    inner: _Inner = dataclasses.field(default_factory=_Inner)
+    items: list[_Inner] = dataclasses.field(default_factory=lambda: [_Inner((1, 1))])
+    by_name: dict[str, float] = dataclasses.field(default_factory=lambda: {"a": 1.0})
+
+
+def test_dataclass_defaults_of_nested_and_required_fields() -> None:
+    Outer = _Outer
+    got = dataclass_defaults(Outer)
+    assert got == OmegaConf.to_container(OmegaConf.structured(Outer), resolve=False)
+    assert got == {
+        "need": "???",
+        "inner": {"size": [2, 3]},
+        "items": [{"size": [1, 1]}],
+        "by_name": {"a": 1.0},
+    }

@@ -124,3 +124,36 @@ def test_every_odom_costmap_of_a_turning_run_has_the_same_size(
     assert len(grids) == 30
     side = GridSpec().odom_cells
     assert {(g.info.width, g.info.height) for g in grids} == {(side, side)}
+
+
+def test_a_second_run_starts_from_the_compiled_model_cache_sooner(
+    tmp_path: Path, make_bag: Callable[..., Any]
+) -> None:
+    """Start-up (issue 16): the first run compiles the backbone and caches it; the second
+    reads it back, says so, and hands its first frame to the sinks sooner after launch. (The
+    3 s figure of docs/speed.md is measured, not asserted: it depends on the machine.)"""
+    pytest.importorskip("openvino")
+    bag = make_bag("rosbag2-mcap", n_frames=2, size=(128, 96))
+    ckpt = tmp_path / "head.safetensors"
+    write_head(ckpt)
+    env = {**os.environ, "FLINT_CACHE_DIR": str(tmp_path / "cache")}
+    summaries = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        cmd = [sys.executable, "-m", "flint.cli", "run", "+head=mlp"]
+        cmd += [f"head.mlp.checkpoint={ckpt}", f"source.path={bag.path}", "max_frames=1"]
+        cmd += ["backbone.runtime=openvino", f"out={out}", "progress=false"]
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+        assert res.returncode == 0, res.stderr
+        assert "s after launch" in res.stdout
+        summaries.append(json.loads((out / "summary.json").read_text()))
+    first, second = summaries
+    print(
+        f"first frame after launch: {first['first_frame_s']:.2f} s compiling, "
+        f"{second['first_frame_s']:.2f} s from the cache"
+    )
+    assert "compiled, cached for the next run" in first["backbone_runtime"]
+    assert second["backbone_runtime"] == "openvino (from the compiled-model cache)"
+    assert 0 < second["first_frame_s"] < first["first_frame_s"]
+    assert (
+        second["first_frame_s"] < second["wall_s"] + 60

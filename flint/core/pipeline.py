@@ -26,7 +26,7 @@ from flint.core.interfaces import (
 from flint.core.interrupts import held_interrupts, signal_of
 from flint.core.ipm import GridSpec, GroundProjector
 from flint.core.overlap import FrameReader, PostWorker, Prefetcher
-from flint.core.timing import StageTimer, format_table
+from flint.core.timing import StageTimer, format_table, process_age_s
 from flint.core.types import Estimate, FeatureGrid, Frame, PatchLabels
 
 log = logging.getLogger(__name__)
@@ -86,6 +86,9 @@ class RunSummary:
     """What the backbone ran on (``auto`` resolved; whether the compiled model was cached)."""
     threads: str = ""
     """torch's intra-op threads: a fixed count, or how the automatic count ended up."""
+    first_frame_s: float | None = None
+    """Seconds from the process's launch (imports, config, loading the backbone included) to
+    the first frame handed to every sink; None where the kernel does not say."""
 
     @property
     def fps(self) -> float:
@@ -107,6 +110,7 @@ class RunSummary:
             "published": self.published,
             "backbone_runtime": self.backbone_runtime,
             "threads": self.threads,
+            "first_frame_s": self.first_frame_s,
         }
 
     def table(self) -> str:
@@ -121,6 +125,8 @@ class RunSummary:
         lines = [f"{head}; skipped: {skips}; dropped: {self.dropped}; {heads}"]
         if self.backbone_runtime or self.threads:
             lines.append(f"backbone on {self.backbone_runtime or '?'}; threads {self.threads}")
+        if self.first_frame_s is not None:
+            lines.append(f"first frame {self.first_frame_s:.2f} s after launch")
         for sink, counts in self.published.items():
             kinds = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
             lines.append(f"sink {sink} published: {kinds or 'nothing'}")
@@ -313,7 +319,7 @@ class Pipeline:
                 continue
             with held_interrupts() as held:  # every sink gets the frame and it is counted
                 self.emit(estimates)
-                summary.frames += len(batch)
+                _count(summary, batch)
             held.reraise()
 
     def _run_overlapped(
@@ -337,7 +343,7 @@ class Pipeline:
             return
         self.emit(estimates)
         with _SUMMARY_LOCK:
-            summary.frames += len(batch)
+            _count(summary, batch)
 
     def _batches(
         self,
@@ -373,6 +379,13 @@ def _interrupted(summary: RunSummary, signum: int) -> None:
     summary.interrupted = True
     summary.signal = signal.Signals(signum).name
     log.warning("interrupted by %s after %d frames", summary.signal, summary.frames)
+
+
+def _count(summary: RunSummary, batch: Sequence[Frame]) -> None:
+    """Count a batch every sink has been handed (the first one also stamps the start-up)."""
+    if not summary.frames:
+        summary.first_frame_s = process_age_s()
+    summary.frames += len(batch)
 
 
 def _skip(summary: RunSummary, batch: Sequence[Frame], exc: FrameError) -> None:

@@ -18,7 +18,8 @@ import logging
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -108,6 +109,22 @@ def others_busy(before: CpuSample, after: CpuSample) -> float:
     if wall <= 0:
         return 0.0
     return max(0.0, (after.busy_s - before.busy_s) - (after.own_s - before.own_s)) / wall
+
+
+@contextmanager
+def torch_threads(count: int) -> Iterator[None]:
+    """torch's intra-op threads set to ``count`` on this thread for the block, then restored.
+
+    For work of many small operators (loading and folding a network's weights) or work that
+    must add in a fixed order (a fit that has to repeat bit for bit): one thread is as fast
+    there when the cores are free and several times faster when another process holds one.
+    """
+    before = torch.get_num_threads()
+    torch.set_num_threads(count)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 class ThreadGovernor:

@@ -2,12 +2,27 @@
 
 from __future__ import annotations
 
+import os
 import time
 from collections import defaultdict
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
+
+
+def process_age_s() -> float | None:
+    """Seconds since this process was started (the command's launch, imports included), from
+    the kernel's record of its start; None where there is no ``/proc``."""
+    try:
+        stat = Path("/proc/self/stat").read_text()
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+    except (OSError, ValueError):
+        return None
+    # field 22, counted after the parenthesised command name (which may hold spaces)
+    start_ticks = int(stat.rsplit(")", 1)[1].split()[19])
+    return uptime - start_ticks / os.sysconf("SC_CLK_TCK")
 
 
 class StageTimer:

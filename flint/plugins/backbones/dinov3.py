@@ -20,6 +20,7 @@ from safetensors import SafetensorError
 
 from flint.core.errors import CheckpointError, ConfigError, PluginError
 from flint.core.interfaces import Backbone
+from flint.core.threads import torch_threads
 from flint.plugins.backbones import _dinov3_official as official
 
 if TYPE_CHECKING:
@@ -177,16 +178,17 @@ class DinoV3ViTS16(Backbone):
             raise ConfigError(
                 f"{self.name}: weights path {path} does not exist; {self.weights_help()}"
             )
-        if path.is_dir():
-            model = _load_hf_directory(path, reference, self.name, self.weights_help())
-        elif path.suffix in (".pth", ".pt"):
-            model = _load_official_file(path, reference, self.name, self.weights_help())
-        else:
+        if not path.is_dir() and path.suffix not in (".pth", ".pt"):
             raise ConfigError(
                 f"{self.name}: {path} is not a model directory or .pth file"
                 f"{_parent_hint(path)}; {self.weights_help()}"
             )
-        return model.eval().requires_grad_(False)
+        with torch_threads(1):  # many small operators: faster on one thread on a shared CPU
+            if path.is_dir():
+                model = _load_hf_directory(path, reference, self.name, self.weights_help())
+            else:
+                model = _load_official_file(path, reference, self.name, self.weights_help())
+            return model.eval().requires_grad_(False)
 
 
 def check_input_size(size: Sequence[int], patch: int, name: str) -> tuple[int, int]:

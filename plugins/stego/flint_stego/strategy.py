@@ -15,6 +15,7 @@ import torch
 from flint.core.corridor import above_horizon
 from flint.core.errors import ConfigError, FrameError
 from flint.core.interfaces import LabelSample, LabelStrategy
+from flint.core.threads import torch_threads
 from flint.core.types import Frame, PatchLabels
 from flint_stego.config import StegoConfig, fingerprint, read_fingerprint
 from flint_stego.embedding import EMBEDDINGS, Embedding
@@ -45,12 +46,8 @@ class StegoStrategy(LabelStrategy):
         the same sample and ``seed`` give the same state, in any process: the fit runs on one
         torch thread (float sums in another order would give other weights; the small head
         trains as fast on one thread, and far faster when another process takes a core)."""
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        try:
+        with torch_threads(1):
             self._fit(features)
-        finally:
-            torch.set_num_threads(threads)
 
     def _fit(self, features: torch.Tensor) -> None:
         features = _check_sample(features)

@@ -18,6 +18,7 @@ import torch
 
 from flint.core.corridor import Corridor, above_horizon
 from flint.core.interfaces import LabelSample
+from flint.core.threads import torch_threads
 from flint.core.types import FeatureGrid
 from flint.testing import make_frame
 
@@ -117,10 +118,8 @@ def make_scene(
 def one_torch_thread() -> Iterator[None]:
     """These tests' tensors are small: on shared cores a second torch thread mostly waits for
     the first. The timing test sets its own thread count."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+    with torch_threads(1):
+        yield
 
 
 @pytest.fixture(scope="session")

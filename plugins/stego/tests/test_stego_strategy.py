@@ -3,11 +3,10 @@ beyond the corridor, the sky's negative, the rest abstains; fits repeat and stat
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -19,6 +18,7 @@ from flint_stego.strategy import StegoStrategy
 
 from flint.bench.measure import matmul_gflops
 from flint.core.errors import ConfigError, FrameError
+from flint.core.threads import torch_threads
 from flint.testing import check_label_strategy
 
 if TYPE_CHECKING:
@@ -171,17 +171,6 @@ REFERENCE_GFLOPS = 150.0
 """One core's fp32 1024x1024 matmul rate (``flint.bench.measure.matmul_gflops``) on the machine
 the fit target is set for: the 2-core Intel Xeon with AVX-512 and AMX FLINT is developed on,
 where the fit takes 45-52 s (147-153 GFLOP/s measured there)."""
-
-
-@contextlib.contextmanager
-def torch_threads(n: int) -> Iterator[None]:
-    """Torch on ``n`` threads inside the block, as many as before after it."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)
 
 
 @pytest.mark.slow
