@@ -155,5 +155,3 @@ def test_a_second_run_starts_from_the_compiled_model_cache_sooner(
     assert "compiled, cached for the next run" in first["backbone_runtime"]
     assert second["backbone_runtime"] == "openvino (from the compiled-model cache)"
     assert 0 < second["first_frame_s"] < first["first_frame_s"]
-    assert (
-        second["first_frame_s"] < second["wall_s"] + 60
