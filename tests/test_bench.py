@@ -209,6 +209,47 @@ def test_prefetch_gives_the_same_estimates_and_times_the_wait() -> None:
     assert {"source", "source_wait"} <= set(summary.stages_ms)
 
 
+class _PickyBackbone(FakeBackbone):
+    """Refuses black images in its preprocess (as a wrong encoding would be refused) and
+    notes the thread each preprocess ran on."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.preprocessed_on: list[str] = []
+
+    def preprocess(self, images):  # type: ignore[no-untyped-def]
+        self.preprocessed_on.append(threading.current_thread().name)
+        if any(not img.any() for img in images):
+            raise FrameError("this image is black")
+        return super().preprocess(images)
+
+
+def test_prefetch_makes_the_backbone_input_ahead_and_skips_a_frame_it_cannot_make() -> None:
+    """Prefetching reads and preprocesses frames on its own thread (the backbone's thread
+    only runs the backbone), gives the same estimates, and a frame whose input cannot be made
+    is skipped and counted exactly as without prefetching."""
+    black = np.zeros((96, 128, 3), np.uint8)
+    frames = [make_frame(i, image=black if i == 2 else None, seed=i) for i in range(6)]
+    results = {}
+    for prefetch in (0, 2):
+        backbone = _PickyBackbone()
+        sink = RecordingSink()
+        summary = Pipeline(backbone, {"h": random_head(backbone)}, SPEC, [sink]).run(
+            ListFrameSource(list(frames)), prefetch=prefetch, overlap=bool(prefetch)
+        )
+        assert summary.frames == 5 and summary.skipped["FrameError"] == 1
+        assert [e.frame.stamp_ns for e in sink.estimates] == [0, 1, 3, 4, 5]
+        results[prefetch] = (sink.estimates, backbone.preprocessed_on)
+    (plain, plain_threads), (ahead, ahead_threads) = results[0], results[2]
+    for a, b in zip(plain, ahead, strict=True):
+        np.testing.assert_array_equal(a.costmaps["h"].data, b.costmaps["h"].data)
+    main_thread = threading.current_thread().name
+    assert set(plain_threads) == {main_thread}
+    # ahead: every frame on the prefetch thread; the black one once more on the main thread,
+    # which raises the error the frame is skipped for
+    assert ahead_threads.count("flint-prefetch") == 6 and ahead_threads.count(main_thread) == 1
+
+
 class _FailingSource(FrameSource):
     name = "failing"
 

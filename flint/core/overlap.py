@@ -1,7 +1,8 @@
 """Threads that overlap the pipeline's stages with the backbone (the backbone, heads and OpenCV
 release the GIL, so a second core does real work).
 
-- :class:`Prefetcher` reads (decodes) frames ahead of the pipeline.
+- :class:`Prefetcher` reads (decodes) frames ahead of the pipeline, and can make their backbone
+  input (resize, normalise) there too.
 - :class:`PostWorker` runs the heads, IPM and sinks of one batch while the backbone encodes the
   next; with the backbone on one core and the rest on the other this beats both cores taking
   turns whenever the backbone does not scale to two threads (measured in docs/speed.md).
@@ -18,6 +19,9 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import cast
 
+import torch
+
+from flint.core.errors import FlintError
 from flint.core.interfaces import FrameSource
 from flint.core.timing import StageTimer
 from flint.core.types import FeatureGrid, Frame
@@ -37,6 +41,10 @@ class FrameReader:
         frame = next(self._frames, None)
         self._timer.add("source", time.perf_counter() - t0)
         return frame
+
+    def prepared(self, frames: Sequence[Frame]) -> torch.Tensor | None:
+        """The backbone input of ``frames`` if it was made ahead (never, here)."""
+        return None
 
     def close(self) -> None:
         """Release the reader (before the source is closed)."""
@@ -76,24 +84,52 @@ class _Worker:
         self._thread.join()
 
 
+Prepare = Callable[[Frame], torch.Tensor]
+"""A frame's backbone input (the backbone's preprocess of its image), made ahead of time."""
+
+
 class Prefetcher(FrameReader, _Worker):
     """Reads up to ``depth`` frames ahead on a background thread; its source time is
-    ``source`` and what the pipeline still waits is ``source_wait``."""
+    ``source`` and what the pipeline still waits is ``source_wait``.
 
-    def __init__(self, source: FrameSource, timer: StageTimer, depth: int) -> None:
+    With ``prepare``, the thread also makes each frame's backbone input (timed as
+    ``preprocess``, on one torch thread: it runs beside the backbone), handed out by
+    :meth:`prepared`. A frame whose input cannot be made gets none, so the pipeline's own
+    preprocess raises its error and the frame is skipped as without prefetching.
+    """
+
+    def __init__(
+        self, source: FrameSource, timer: StageTimer, depth: int, prepare: Prepare | None = None
+    ) -> None:
         FrameReader.__init__(self, source, timer)
         _Worker.__init__(self, self._fill, depth, "flint-prefetch")
+        self._prepare = prepare
+        self._inputs: dict[int, torch.Tensor] = {}
         self._thread.start()
 
     def _fill(self) -> None:
+        torch.set_num_threads(1)  # this thread's own count: the backbone keeps the cores
         try:
             while True:
                 frame = FrameReader.next(self)
-                if frame is None or not self._put(frame):
+                if frame is None:
+                    break
+                if not self._put((frame, self._input(frame))):
                     break
             self._put(_END)
         except BaseException as exc:  # handed to the consumer, which re-raises it
             self._put(_Failure(exc))
+
+    def _input(self, frame: Frame) -> torch.Tensor | None:
+        if self._prepare is None:
+            return None
+        t0 = time.perf_counter()
+        try:
+            return self._prepare(frame)
+        except FlintError:  # the pipeline's own preprocess raises it again, on its thread
+            return None
+        finally:
+            self._timer.add("preprocess", time.perf_counter() - t0)
 
     def close(self) -> None:
         _Worker.close(self)
@@ -104,7 +140,20 @@ class Prefetcher(FrameReader, _Worker):
         self._timer.add("source_wait", time.perf_counter() - t0)
         if isinstance(item, _Failure):
             raise item.error
-        return None if item is _END else cast(Frame, item)
+        if item is _END:
+            return None
+        frame, ready = cast(tuple[Frame, torch.Tensor | None], item)
+        if ready is not None:
+            self._inputs[id(frame)] = ready
+        return frame
+
+    def prepared(self, frames: Sequence[Frame]) -> torch.Tensor | None:
+        """The batch input of ``frames`` made ahead (as the backbone's preprocess of the same
+        images would make it), or None where any frame has none; forgets them either way."""
+        ready = [self._inputs.pop(id(f), None) for f in frames]
+        if any(t is None for t in ready):
+            return None
+        return torch.cat(cast(list[torch.Tensor], ready))
 
 
 Finish = Callable[[Sequence[Frame], FeatureGrid], None]

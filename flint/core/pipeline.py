@@ -86,6 +86,8 @@ class RunSummary:
     """What the backbone ran on (``auto`` resolved; whether the compiled model was cached)."""
     threads: str = ""
     """torch's intra-op threads: a fixed count, or how the automatic count ended up."""
+    overlap: str = ""
+    """Whether the stages around the backbone ran on other threads, and why (``flint run``)."""
     first_frame_s: float | None = None
     """Seconds from the process's launch (imports, config, loading the backbone included) to
     the first frame handed to every sink; None where the kernel does not say."""
@@ -110,6 +112,7 @@ class RunSummary:
             "published": self.published,
             "backbone_runtime": self.backbone_runtime,
             "threads": self.threads,
+            "overlap": self.overlap,
             "first_frame_s": self.first_frame_s,
         }
 
@@ -125,6 +128,8 @@ class RunSummary:
         lines = [f"{head}; skipped: {skips}; dropped: {self.dropped}; {heads}"]
         if self.backbone_runtime or self.threads:
             lines.append(f"backbone on {self.backbone_runtime or '?'}; threads {self.threads}")
+        if self.overlap:
+            lines.append(self.overlap)
         if self.first_frame_s is not None:
             lines.append(f"first frame {self.first_frame_s:.2f} s after launch")
         for sink, counts in self.published.items():
@@ -184,12 +189,14 @@ class Pipeline:
         """Estimates for a batch of frames (one backbone pass for the batch)."""
         return self.estimate(frames, self.encode(frames))
 
-    def encode(self, frames: Sequence[Frame]) -> FeatureGrid:
-        """Preprocess a batch of frames and run the backbone once on it."""
+    def encode(self, frames: Sequence[Frame], batch: torch.Tensor | None = None) -> FeatureGrid:
+        """Preprocess a batch of frames (unless ``batch``, their input made ahead, is given)
+        and run the backbone once on it."""
         if self.threads is not None:
             self.threads()
-        with self.timer("preprocess"):
-            batch = self.backbone.preprocess([f.image for f in frames])
+        if batch is None:
+            with self.timer("preprocess"):
+                batch = self.backbone.preprocess([f.image for f in frames])
         with self.timer("backbone"):
             return self.backbone.encode(batch)
 
@@ -240,9 +247,9 @@ class Pipeline:
     ) -> RunSummary:
         """Process every frame of ``source``; bad frames are skipped and counted, not fatal.
 
-        ``prefetch`` > 0 reads (decodes) up to that many frames ahead on a background thread;
-        its time is then ``source`` (on that thread) and ``source_wait`` (what the pipeline
-        still waited). Live sources are never read ahead: they deliver the newest frame when
+        ``prefetch`` > 0 reads (decodes) up to that many frames ahead on a background thread
+        and makes their backbone input there; its time is then ``source`` and ``preprocess``
+        (on that thread) and ``source_wait`` (what the pipeline still waited). Live sources are never read ahead: they deliver the newest frame when
         asked. ``overlap`` runs the heads, IPM and sinks of a batch on a second thread while
         the backbone encodes the next batch (estimates still reach the sinks in order).
         """
@@ -257,7 +264,7 @@ class Pipeline:
                 sink.open()
                 opened.append(sink)
             reader = (
-                Prefetcher(source, self.timer, prefetch)
+                Prefetcher(source, self.timer, prefetch, self._prepare)
                 if prefetch > 0 and not source.live
                 else FrameReader(source, self.timer)
             )
@@ -266,9 +273,9 @@ class Pipeline:
             post = PostWorker(lambda f, g: self._finish(f, g, summary)) if overlap else None
             loop_t0 = time.perf_counter()
             if post is None:
-                self._run_sequential(batches, summary)
+                self._run_sequential(batches, reader, summary)
             else:
-                self._run_overlapped(batches, summary, post)
+                self._run_overlapped(batches, reader, summary, post)
         except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: close the outputs, keep the summary
             _interrupted(summary, signal_of(exc))
         except OutputError as exc:  # a full disk: stop, keep what was written and the summary
@@ -310,10 +317,16 @@ class Pipeline:
                 summary.published[sink.name] = dict(sink.published)
         source.close()
 
-    def _run_sequential(self, batches: Iterator[list[Frame]], summary: RunSummary) -> None:
+    def _prepare(self, frame: Frame) -> torch.Tensor:
+        """One frame's backbone input, on the prefetch thread."""
+        return self.backbone.preprocess([frame.image])
+
+    def _run_sequential(
+        self, batches: Iterator[list[Frame]], reader: FrameReader, summary: RunSummary
+    ) -> None:
         for batch in batches:
             try:
-                estimates = self.process(batch)
+                estimates = self.estimate(batch, self.encode(batch, reader.prepared(batch)))
             except FrameError as exc:
                 _skip(summary, batch, exc)
                 continue
@@ -323,11 +336,15 @@ class Pipeline:
             held.reraise()
 
     def _run_overlapped(
-        self, batches: Iterator[list[Frame]], summary: RunSummary, post: PostWorker
+        self,
+        batches: Iterator[list[Frame]],
+        reader: FrameReader,
+        summary: RunSummary,
+        post: PostWorker,
     ) -> None:
         for batch in batches:
             try:
-                grid = self.encode(batch)
+                grid = self.encode(batch, reader.prepared(batch))
             except FrameError as exc:
                 _skip(summary, batch, exc)
                 continue

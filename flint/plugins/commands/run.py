@@ -20,9 +20,11 @@ from flint.core.command import Command
 from flint.core.errors import ConfigError, OutputError
 from flint.core.heads import resolve_precision
 from flint.core.hookspecs import Register, hookimpl
+from flint.core.interfaces import Backbone
 from flint.core.interrupts import Interrupted
 from flint.core.ipm import GridSpec
 from flint.core.pipeline import Pipeline, RunSummary
+from flint.core.threads import available_cpus
 from flint.io.outputs import check_writable, output_error
 from flint.io.rosbag2_sink import record_live_sinks
 from flint.plugins.backbones.runtime import runtime_of
@@ -43,11 +45,14 @@ class RunOptions:
     """Precision of the fused MLP heads: fp32; bf16 (2.5-3x faster on CPUs with AMX or
     AVX512-BF16, probabilities within ~0.002; much slower elsewhere); auto = bf16 where this
     CPU has those bf16 units, else fp32. See docs/speed.md."""
-    prefetch: int = 0
-    """Decode this many frames ahead on a second thread (replay only; 0 = off)."""
-    overlap: bool = False
+    prefetch: int = -1
+    """Decode and preprocess this many frames ahead on another thread (replay only; 0 = off;
+    -1 = auto: 2 when the overlap is on, else off)."""
+    overlap: str = "auto"
     """Run heads, IPM and sinks of frame i on a second thread while the backbone encodes frame
-    i+1 (a win with backbone.runtime=openvino_bf16; see docs/speed.md)."""
+    i+1: true, false, or auto (on where the backbone runs on OpenVINO, whose thread pool
+    shares the cores well, and this process has two or more CPUs; off on eager PyTorch, whose
+    threads wait for each other; see docs/speed.md)."""
     threads: int = 0
     """torch intra-op threads; 0 = auto: the CPUs this process may use (taskset, cpusets,
     cgroup quota), fewer while other processes keep some of them busy (re-decided twice
@@ -69,6 +74,7 @@ class RunCommand(Command):
     def run(self, cfg: Any) -> int:
         opts: RunOptions = top_level_options(RunOptions, cfg)
         resolve_precision(opts.head_precision)  # a bad value fails before anything is loaded
+        overlap_choice(opts.overlap)
         out = check_writable(opts.out, "out")  # before anything is opened or created
         governor = apply_process_options(opts.log_level, opts.threads)
         reg = self.registry
@@ -92,14 +98,17 @@ class RunCommand(Command):
             head_precision=opts.head_precision,
             threads=governor,
         )
+        overlap, why = overlap_for(opts.overlap, backbone)
+        prefetch = opts.prefetch if opts.prefetch >= 0 else (2 if overlap else 0)
         summary = pipeline.run(
             source,
             batch_size=opts.batch_size,
             max_frames=opts.max_frames,
             progress=opts.progress,
-            prefetch=opts.prefetch,
-            overlap=opts.overlap,
+            prefetch=prefetch,
+            overlap=overlap,
         )
+        summary.overlap = f"overlap {'on' if overlap else 'off'} ({why}), prefetch {prefetch}"
         summary.backbone_runtime = runtime_of(backbone)
         summary.threads = governor.describe() if governor else str(opts.threads)
         print(summary.table())
@@ -109,6 +118,36 @@ class RunCommand(Command):
         if summary.interrupted:
             return Interrupted(signal.Signals[summary.signal]).exit_code
         return 0 if summary.frames else 1
+
+
+def overlap_choice(value: object) -> bool | None:
+    """``overlap=`` as True, False or None (auto); anything else is a ConfigError."""
+    text = str(value).strip().lower()
+    if text == "auto":
+        return None
+    if text in ("true", "false"):
+        return text == "true"
+    raise ConfigError(f"overlap must be auto, true or false, got {value!r}")
+
+
+def overlap_for(value: object, backbone: Backbone) -> tuple[bool, str]:
+    """Whether to overlap the post-backbone stages with the backbone, and why.
+
+    Decided from what the backbone runs on and the CPUs this process may use, never by timing
+    (docs/speed.md, "Threads and overlapping the second core")."""
+    choice = overlap_choice(value)
+    if choice is not None:
+        return choice, "as asked"
+    runtime = runtime_of(backbone)
+    cpus = available_cpus()
+    if cpus < 2:
+        return False, "auto: one CPU"
+    if runtime.startswith("openvino"):
+        return True, f"auto: the backbone runs on OpenVINO, {cpus} CPUs"
+    return (
+        False,
+        f"auto: the backbone runs on {runtime.split(' ')[0]}, whose threads fight a second one",
+    )
 
 
 def write_summary(out: Path, summary: RunSummary) -> None:
