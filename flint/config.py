@@ -125,10 +125,10 @@ def dataclass_defaults(cls: type) -> dict[str, Any]:
 
 def _plain(value: Any) -> Any:
     """A default as OmegaConf's container would hold it: dataclasses as dicts, tuples as lists."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value) if f.init}
     if dataclasses.is_dataclass(value):
-        return dataclass_defaults(value)
+        if isinstance(value, type):
+            return dataclass_defaults(value)
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value) if f.init}
     if isinstance(value, list | tuple):
         return [_plain(v) for v in value]
     if isinstance(value, dict):

@@ -253,11 +253,12 @@ def _assert_same_as_local(out: Path, local: Path) -> None:
 # --- the tests ---------------------------------------------------------------------------------
 
 
-def test_ray_labels_are_the_local_bytes_and_bad_logs_fail_alone(
+def test_ray_labels_in_chunks_are_the_local_bytes_and_bad_logs_fail_alone(
     cluster: Cluster, logs: Path, local: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "ray"
-    assert _label(logs, out, *_on(cluster)) == 1
+    # in chunks of 12 frames (the 3 s logs have 30): the local run labels each run whole
+    assert _label(logs, out, *_on(cluster), "chunk_frames=12") == 1
     _assert_same_as_local(out, local)
     failed = json.loads((out / "summary.json").read_text())["failed"]
     assert sorted(failed) == sorted(BAD)

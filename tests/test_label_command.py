@@ -192,3 +192,34 @@ def test_eval_refuses_a_rellis_tree_without_labels(tmp_path, capsys) -> None:
     )
     assert rc == 2
     assert "no RELLIS-3D images found" in capsys.readouterr().err
+
+
+def test_labelling_a_run_in_chunks_gives_the_same_shards_byte_for_byte(
+    make_bag, tmp_path, monkeypatch
+) -> None:
+    """chunk_frames=N splits a run's labelling into tasks of N frames; joined, the shard and its
+    counts are exactly those of the run labelled whole, the chunk files are gone, and a job
+    stopped with some chunks done goes on from them."""
+    from flint.plugins.commands import label as label_cmd
+
+    bag = make_bag(n_frames=40)
+    whole, chunked, resumed = tmp_path / "whole", tmp_path / "chunked", tmp_path / "resumed"
+    assert _label(bag, whole, "strategy=[traj]") == 0
+    assert _label(bag, chunked, "strategy=[traj]", "chunk_frames=7") == 0
+    name = f"{bag.path.name}.safetensors"
+    shard = Path("labels") / "traj" / name
+    assert (chunked / shard).read_bytes() == (whole / shard).read_bytes()
+    side = shard.with_suffix(".json")
+    assert (chunked / side).read_text() == (whole / side).read_text()
+    assert _summary(chunked)["strategies"] == _summary(whole)["strategies"]
+    assert not list((chunked / "labels" / "traj" / ".chunks").iterdir())
+
+    # stopped after the chunks, before joining them: 6 chunk shards on disk, no run shard
+    monkeypatch.setattr(label_cmd, "join_chunks", lambda *a, **k: None)
+    assert _label(bag, resumed, "strategy=[traj]", "chunk_frames=7") == 0
+    chunks = sorted((resumed / "labels" / "traj" / ".chunks").glob("*.safetensors"))
+    assert len(chunks) == 6 and not (resumed / shard).exists()
+    chunks[2].unlink()  # one chunk lost with its worker
+    monkeypatch.undo()
+    assert _label(bag, resumed, "strategy=[traj]", "chunk_frames=7") == 0
+    assert (resumed / shard).read_bytes() == (whole / shard).read_bytes()

@@ -37,9 +37,9 @@ def fit_hood_mask(
     static = (np.median(change, axis=0) <= max_change).astype(np.uint8)
     if below_horizon is not None:
         static &= below_horizon.astype(np.uint8)
-    static = cv2.morphologyEx(static, cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
-    count, comp, stats, _ = cv2.connectedComponentsWithStats(static, connectivity=8)
-    h, w = static.shape
+    opened = cv2.morphologyEx(static, cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
+    count, comp, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
+    h, w = opened.shape
     hood = np.zeros((h, w), bool)
     for k in range(1, count):
         y, ch, area = stats[k][1], stats[k][3], stats[k][4]

@@ -26,7 +26,13 @@ from flint.core.interfaces import Backbone, FrameSource
 from flint.core.trajectory import Trajectory
 from flint.core.types import Frame
 from flint.label.runs import Run
-from flint.label.store import read_metadata, read_tensors, write_atomic, write_json_atomic
+from flint.label.store import (
+    read_metadata,
+    read_tensor,
+    read_tensors,
+    write_atomic,
+    write_json_atomic,
+)
 
 CACHE_FILE = "cache.json"
 
@@ -89,6 +95,10 @@ class FeatureCache:
     def has(self, run: Run, source_fingerprint: str) -> bool:
         meta = read_metadata(self.path(run))
         return meta is not None and meta.get("source") == source_fingerprint
+
+    def stamps(self, run: Run) -> np.ndarray:
+        """(N,) int64 image stamps of a cached run, without reading its features."""
+        return read_tensor(self.path(run), "stamps_ns").numpy()
 
     def load(self, run: Run) -> RunFeatures:
         tensors, _ = read_tensors(self.path(run))

@@ -11,6 +11,7 @@ counts; both are written atomically once the run is done, so a killed run leaves
 
 from __future__ import annotations
 
+import json
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping
@@ -29,7 +30,7 @@ from flint.core.types import FeatureGrid, Frame, PatchLabels
 from flint.label.cache import FeatureCache
 from flint.label.quality import LabelTally
 from flint.label.runs import Run
-from flint.label.store import read_metadata, write_atomic, write_json_atomic
+from flint.label.store import read_metadata, read_tensors, write_atomic, write_json_atomic
 
 STATIONARY = "stationary"
 NO_FEATURES = "no cached features"
@@ -47,18 +48,80 @@ class DropRules:
 
 @dataclass
 class RunLabels:
-    """One strategy's labels of one run, as the shard stores them."""
+    """One strategy's labels of one run (or of a chunk of it), as the shard stores them."""
 
     labels: list[np.ndarray] = field(default_factory=list)
     rows: list[int] = field(default_factory=list)
     stamps: list[int] = field(default_factory=list)
     tally: LabelTally = field(default_factory=LabelTally)
+    frame_tallies: list[dict[str, float]] = field(default_factory=list)
+    """Each labelled frame's own tally, in order (kept for a chunk: added up again in the same
+    order when the chunks are joined, the run's sums come out bit for bit)."""
     dropped: Counter[str] = field(default_factory=Counter)
     seconds: float = 0.0
+
+    def add(self, labels: np.ndarray, row: int, stamp: int, traversable: np.ndarray | None) -> None:
+        frame = LabelTally()
+        frame.add(labels, traversable)
+        self.tally.merge(frame)
+        self.frame_tallies.append(frame.as_dict())
+        self.labels.append(labels)
+        self.rows.append(row)
+        self.stamps.append(stamp)
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """Part ``index`` of ``count`` of a run: the frames stamped in ``[start_ns, end_ns)``
+    (None: open-ended), labelled as a task of its own (``flint label chunk_frames=N``)."""
+
+    index: int
+    count: int
+    start_ns: int | None
+    end_ns: int | None
+
+    @property
+    def last(self) -> bool:
+        return self.index == self.count - 1
+
+    def holds(self, stamp: int) -> bool:
+        return (self.start_ns is None or stamp >= self.start_ns) and (
+            self.end_ns is None or stamp < self.end_ns
+        )
+
+
+def chunks_of(stamps: np.ndarray, chunk_frames: int) -> list[Chunk]:
+    """The chunks of ``chunk_frames`` cached frames each that cover a run (one, unchunked, for
+    ``chunk_frames`` 0 or a run no longer than that); together they hold every stamp."""
+    n = len(stamps)
+    if chunk_frames <= 0 or n <= chunk_frames:
+        return []
+    starts = list(range(0, n, chunk_frames))
+    edges = [None, *(int(stamps[i]) for i in starts[1:]), None]
+    return [Chunk(k, len(starts), edges[k], edges[k + 1]) for k in range(len(starts))]
 
 
 def shard_path(out: Path, strategy: str, run: Run) -> Path:
     return out / "labels" / strategy / f"{run.name}.safetensors"
+
+
+def chunk_path(out: Path, strategy: str, run: Run, chunk: Chunk) -> Path:
+    return (
+        out
+        / "labels"
+        / strategy
+        / ".chunks"
+        / f"{run.name}.{chunk.index}-of-{chunk.count}.safetensors"
+    )
+
+
+def chunk_fingerprint(fingerprint: str, chunk: Chunk) -> str:
+    return f"{fingerprint}:{chunk.index}/{chunk.count}:{chunk.start_ns}:{chunk.end_ns}"
+
+
+def chunk_done(out: Path, strategy: str, run: Run, fingerprint: str, chunk: Chunk) -> bool:
+    meta = read_metadata(chunk_path(out, strategy, run, chunk))
+    return meta is not None and meta.get("fingerprint") == chunk_fingerprint(fingerprint, chunk)
 
 
 def shard_done(out: Path, strategy: str, run: Run, fingerprint: str) -> bool:
@@ -78,8 +141,10 @@ def label_run(
     drop: DropRules,
     progress: bool = True,
     total: int | None = None,
+    chunk: Chunk | None = None,
 ) -> dict[str, RunLabels]:
-    """Label ``run`` with every strategy and write their shards; returns what was written."""
+    """Label ``run`` (or only its ``chunk``) with every strategy and write their shards (or
+    chunk shards, joined by :func:`join_chunks`); returns what was written."""
     cached = cache.load(run)
     rows = cached.index_of()
     hood = cached.hood
@@ -89,6 +154,10 @@ def label_run(
     bar = tqdm(frames, desc=f"labels {run.name}", unit="frame", total=total, disable=not progress)
     still: Callable[[int], bool] | None = None
     for frame in bar:
+        if chunk is not None and not chunk.holds(frame.stamp_ns):
+            if chunk.end_ns is not None and frame.stamp_ns >= chunk.end_ns:
+                break  # a log's frames come in time order: the rest are later chunks'
+            continue
         if still is None:
             odometry = source.odometry()  # the whole track, lowered once
             _check_horizons(run, odometry, strategies)
@@ -115,16 +184,45 @@ def label_run(
             t0 = time.perf_counter()
             labels = _checked(strategy.label(sample), name, sample.grid_shape)
             res.seconds += time.perf_counter() - t0
-            res.labels.append(labels.labels)
-            res.rows.append(row)
-            res.stamps.append(frame.stamp_ns)
-            res.tally.add(labels.labels, frame.ground_truth.get("traversable"))
+            res.add(labels.labels, row, frame.stamp_ns, frame.ground_truth.get("traversable"))
     bar.close()
     for name, res in results.items():
-        for reason, n in source.stats.skipped.items():
-            res.dropped[reason] += n
-        _write_shard(out, name, run, res, fingerprints[name], cached.grid_shape)
+        if chunk is None or chunk.last:  # the last chunk has read the whole log
+            for reason, n in source.stats.skipped.items():
+                res.dropped[reason] += n
+        if chunk is None:
+            _write_shard(out, name, run, res, fingerprints[name], cached.grid_shape)
+        else:
+            _write_chunk(out, name, run, res, fingerprints[name], chunk, cached.grid_shape)
     return results
+
+
+def join_chunks(
+    out: Path,
+    strategy: str,
+    run: Run,
+    chunks: list[Chunk],
+    fingerprint: str,
+    grid_shape: tuple[int, int],
+) -> None:
+    """The run's shard from its chunk shards, as labelling it whole would have written it
+    (labels in frame order, its counts added up frame by frame in the same order); the chunk
+    files are removed once it is written."""
+    res = RunLabels()
+    paths = [chunk_path(out, strategy, run, c) for c in chunks]
+    for path in paths:
+        tensors, _ = read_tensors(path)
+        side = json.loads(path.with_suffix(".json").read_text())
+        res.labels += list(tensors["labels"].numpy())
+        res.rows += tensors["rows"].tolist()
+        res.stamps += tensors["stamps_ns"].tolist()
+        for frame in side["frame_tallies"]:
+            res.tally.merge(LabelTally.from_dict(frame))
+        res.dropped.update(side["dropped"])
+    _write_shard(out, strategy, run, res, fingerprint, grid_shape)
+    for path in paths:
+        path.unlink(missing_ok=True)
+        path.with_suffix(".json").unlink(missing_ok=True)
 
 
 def _sample(
@@ -196,19 +294,36 @@ def _stationary_lookup(odometry: Trajectory | None, drop: DropRules) -> Callable
 def _write_shard(
     out: Path, name: str, run: Run, res: RunLabels, fingerprint: str, grid_shape: tuple[int, int]
 ) -> None:
-    h, w = grid_shape
-    labels = np.stack(res.labels) if res.labels else np.zeros((0, h, w), np.int8)
     path = shard_path(out, name, run)
     write_json_atomic(  # the sidecar first: the shard is what marks the run done
         path.with_suffix(".json"),
         {"tally": res.tally.as_dict(), "dropped": dict(sorted(res.dropped.items()))},
     )
-    write_atomic(
-        path,
-        {
-            "labels": torch.from_numpy(np.ascontiguousarray(labels, dtype=np.int8)),
-            "rows": torch.tensor(res.rows, dtype=torch.int64),
-            "stamps_ns": torch.tensor(res.stamps, dtype=torch.int64),
-        },
-        {"fingerprint": fingerprint, "strategy": name, "run": run.name},
-    )
+    meta = {"fingerprint": fingerprint, "strategy": name, "run": run.name}
+    write_atomic(path, _tensors(res, grid_shape), meta)
+
+
+def _write_chunk(
+    out: Path,
+    name: str,
+    run: Run,
+    res: RunLabels,
+    fingerprint: str,
+    chunk: Chunk,
+    grid_shape: tuple[int, int],
+) -> None:
+    path = chunk_path(out, name, run, chunk)
+    side = {"frame_tallies": res.frame_tallies, "dropped": dict(sorted(res.dropped.items()))}
+    write_json_atomic(path.with_suffix(".json"), side)
+    meta = {"fingerprint": chunk_fingerprint(fingerprint, chunk), "strategy": name}
+    write_atomic(path, _tensors(res, grid_shape), {**meta, "run": run.name})
+
+
+def _tensors(res: RunLabels, grid_shape: tuple[int, int]) -> dict[str, torch.Tensor]:
+    h, w = grid_shape
+    labels = np.stack(res.labels) if res.labels else np.zeros((0, h, w), np.int8)
+    return {
+        "labels": torch.from_numpy(np.ascontiguousarray(labels, dtype=np.int8)),
+        "rows": torch.tensor(res.rows, dtype=torch.int64),
+        "stamps_ns": torch.tensor(res.stamps, dtype=torch.int64),
+    }

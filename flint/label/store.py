@@ -89,3 +89,12 @@ def read_tensors(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
     if meta.get("format") != FORMAT:
         raise CheckpointError(f"{path} was not written by flint label ({FORMAT})")
     return tensors, meta
+
+
+def read_tensor(path: Path, name: str) -> torch.Tensor:
+    """One tensor of a file written by :func:`write_atomic` (the others are not read)."""
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            return f.get_tensor(name)
+    except (SafetensorError, OSError) as exc:
+        raise CheckpointError(f"{path} has no readable tensor {name!r}: {exc}") from exc

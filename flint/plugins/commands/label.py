@@ -17,7 +17,7 @@ import time
 from collections import Counter, defaultdict
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -34,7 +34,16 @@ from flint.core.robot import RobotGeometry
 from flint.executor import Executor, Outcome, Task, Work, build_executor
 from flint.io.bag_reader import open_bag
 from flint.label.cache import FeatureCache, HoodOptions
-from flint.label.job import DropRules, label_run, shard_done, shard_path
+from flint.label.job import (
+    Chunk,
+    DropRules,
+    chunk_done,
+    chunks_of,
+    join_chunks,
+    label_run,
+    shard_done,
+    shard_path,
+)
 from flint.label.quality import LabelTally
 from flint.label.runs import Run, find_runs, split_runs
 from flint.label.store import (
@@ -47,6 +56,10 @@ from flint.label.store import (
 )
 
 log = logging.getLogger(__name__)
+
+
+CHUNK_MARK = "#"
+"""Between a run's name and its chunk in a task's key (``forest_1#2/5``)."""
 
 
 def _default_ground_truth() -> dict[str, str]:
@@ -90,6 +103,10 @@ class LabelOptions:
     """Draw the label figure for this frame index of figure_run (-1: none)."""
     figure_run: str = ""
     """The run of the figure ("" = the first run)."""
+    chunk_frames: int = 0
+    """Label a run in tasks of this many frames each (0: one task per run), so a heavy
+    segmenter's (sam3's) work on one long log spreads over a cluster's workers; the shards
+    are the same either way (joined in frame order once every chunk is done)."""
     threads: int = 0
     """torch intra-op threads (0 = torch's default)."""
     progress: bool = True
@@ -266,6 +283,8 @@ class _LabelTask:
     """The strategies whose shard is not done."""
     fitted: dict[str, str]
     """Fitting strategy -> the fingerprint of the state it labels with (read from its file)."""
+    chunk: Chunk | None = None
+    """Only this chunk of the run (its chunk shards; the driver joins them)."""
 
     def __call__(self, live: _Live, work: _RunWork) -> dict[str, float]:
         live.load_fitted(self.fitted, Path(work.out))
@@ -280,6 +299,7 @@ class _LabelTask:
             robot=live.robot(source),
             drop=live.opts.drop,
             progress=work.frame_progress,
+            chunk=self.chunk,
         )
         return {name: res.seconds for name, res in done.items()}
 
@@ -326,7 +346,11 @@ class _Job:
         for task in tasks:
             error = outcomes[task.key].error
             if error is not None:
-                self._fail_message(task.key, error)
+                run, _, chunk = task.key.partition(CHUNK_MARK)
+                if chunk:
+                    log.error("run %s, chunk %s failed", run, chunk)
+                if run not in self.failed:  # a run fails with its first failing chunk
+                    self._fail_message(run, error)
         return outcomes
 
     # --- phase 1: features -----------------------------------------------------------------
@@ -399,6 +423,7 @@ class _Job:
 
     def label(self, runs: list[Run]) -> None:
         tasks: list[Task] = []
+        joins: list[tuple[Run, dict[str, str], list[str], list[Chunk]]] = []
         for run in [r for r in runs if r in self.ok]:
             try:
                 fps = self.fingerprints(run, self.robot(self.source(run, ground_truth=True)))
@@ -407,11 +432,35 @@ class _Job:
                 continue
             todo = [n for n in self.strategies if not shard_done(self.out, n, run, fps[n])]
             fitted = {n: self.state_fp[n] for n in todo if self.strategies[n].fits}
-            if todo:
-                tasks.append(Task(run.name, _LabelTask(run, fps, todo, fitted)))
+            if not todo:
+                continue
+            chunks = chunks_of(self.cache.stamps(run), self.opts.chunk_frames)
+            if chunks:
+                joins.append((run, fps, todo, chunks))
+            parts: list[Chunk | None] = [*chunks] if chunks else [None]
+            for chunk in parts:
+                left = todo if chunk is None else self._chunk_todo(run, fps, todo, chunk)
+                key = (
+                    run.name
+                    if chunk is None
+                    else f"{run.name}{CHUNK_MARK}{chunk.index + 1}/{chunk.count}"
+                )
+                if left:
+                    tasks.append(Task(key, _LabelTask(run, fps, left, fitted, chunk)))
         for outcome in self._run(self._work(), tasks, "labels").values():
             for name, seconds in (outcome.value or {}).items():
                 self.seconds[f"label:{name}"] += seconds
+        for run, fps, todo, chunks in joins:
+            if run.name not in self.failed:
+                h, w = cast(list[int], self.cache.key["grid_shape"])
+                for name in todo:
+                    join_chunks(self.out, name, run, chunks, fps[name], (h, w))
+
+    def _chunk_todo(
+        self, run: Run, fps: dict[str, str], todo: list[str], chunk: Chunk
+    ) -> list[str]:
+        """The strategies whose shard of this chunk is not written yet (a restart goes on)."""
+        return [n for n in todo if not chunk_done(self.out, n, run, fps[n], chunk)]
 
     def _fail(self, run: Run, exc: BaseException) -> None:
         self._fail_message(run.name, f"{type(exc).__name__}: {exc}")

@@ -142,6 +142,24 @@ def test_a_killed_run_resumes_to_the_bytes_of_a_clean_run(logs, labelled, tmp_pa
         assert resumed.read_bytes() == clean.read_bytes(), clean.relative_to(labelled)
 
 
+def test_chunked_labels_equal_the_whole_runs_with_ground_truth(logs, labelled, tmp_path) -> None:
+    """chunk_frames (tasks of a few frames for a heavy segmenter): every strategy's shard and
+    its ground-truth counts (float sums) come out exactly as labelling each run whole."""
+    cache = next((labelled / "features").iterdir())
+    out = tmp_path / "chunked"
+    args = [f"data={logs}", STRATEGIES, f"cache={cache}", f"out={out}", "chunk_frames=16"]
+    assert cli.main(["label", *args, *COMMON]) == 0
+    clean = sorted((labelled / "labels").rglob("*.safetensors"))
+    assert len(clean) >= 8
+    for path in clean:
+        rel = path.relative_to(labelled)
+        assert (out / rel).read_bytes() == path.read_bytes(), rel
+        side = rel.with_suffix(".json")
+        if (labelled / side).exists():
+            assert (out / side).read_text() == (labelled / side).read_text(), side
+    assert _summary(out)["strategies"] == _summary(labelled)["strategies"]
+
+
 # --- train, eval and the report on the same labels ------------------------------------------
 
 
