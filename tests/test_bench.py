@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -300,6 +301,54 @@ def test_overlap_gives_the_same_estimates_in_order() -> None:
     for a, b in zip(plain.estimates, overlapped.estimates, strict=True):
         np.testing.assert_array_equal(a.costmaps["b"].data, b.costmaps["b"].data)
     assert not [t for t in threading.enumerate() if t.name == "flint-post"]
+
+
+class _SlowSink(RecordingSink):
+    """Marks while it writes, slowly (the post-backbone stage of the overlap thread)."""
+
+    name = "slow"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.busy = False
+
+    def write(self, estimate: Estimate) -> None:
+        self.busy = True
+        time.sleep(0.02)
+        super().write(estimate)
+        self.busy = False
+
+
+class _WatchingBackbone(FakeBackbone):
+    """Notes, on every pass, whether the sink was writing at the same time."""
+
+    def __init__(self, sink: _SlowSink) -> None:
+        super().__init__()
+        self.sink = sink
+        self.beside_sink: list[bool] = []
+
+    def forward(self, batch: torch.Tensor) -> torch.Tensor:
+        time.sleep(0.01)
+        self.beside_sink.append(self.sink.busy)
+        return super().forward(batch)
+
+
+@pytest.mark.parametrize("cores_free", [1, 2])
+def test_overlap_waits_for_the_post_stage_while_no_core_is_free(cores_free: int) -> None:
+    """With overlap on, the backbone runs beside the heads and sinks of the previous frame only
+    while the thread governor sees a core to spare; with one, each frame runs alone."""
+    sink = _SlowSink()
+    backbone = _WatchingBackbone(sink)
+    pipe = Pipeline(
+        backbone, {"h": random_head(backbone)}, SPEC, [sink], threads=lambda: cores_free
+    )
+    summary = pipe.run(ListFrameSource(_frames(8)), overlap=True)
+    assert summary.frames == 8 and [e.frame.stamp_ns for e in sink.estimates] == list(range(8))
+    overlapped = sum(backbone.beside_sink)
+    if cores_free == 1:
+        assert overlapped == 0
+    else:
+        assert overlapped >= 3, backbone.beside_sink  # 10 ms passes beside 20 ms writes
 
 
 class _BrokenSink(RecordingSink):

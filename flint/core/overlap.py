@@ -176,6 +176,7 @@ class PostWorker(_Worker):
             except queue.Empty:
                 continue
             if item is _END:
+                self._queue.task_done()
                 return
             if self._error is None:
                 frames, grid = cast(tuple[Sequence[Frame], FeatureGrid], item)
@@ -183,6 +184,13 @@ class PostWorker(_Worker):
                     self._finish(frames, grid)
                 except BaseException as exc:  # re-raised on the pipeline's thread
                     self._error = exc
+            self._queue.task_done()
+
+    def wait_idle(self) -> None:
+        """Wait until every submitted batch is done (the next one then runs alone); raises
+        what any of them raised."""
+        self._queue.join()
+        self._raise()
 
     def submit(self, frames: Sequence[Frame], grid: FeatureGrid) -> None:
         """Queue a batch (waits while the previous one is still in the heads); raises what an

@@ -152,7 +152,7 @@ class Pipeline:
         strategies: Mapping[str, LabelStrategy] | None = None,
         *,
         head_precision: str = "fp32",
-        threads: Callable[[], object] | None = None,
+        threads: Callable[[], int] | None = None,
     ) -> None:
         """``threads``, when given, is called on each thread before its torch work of a batch
         (a :class:`~flint.core.threads.ThreadGovernor`: the thread count for the load now)."""
@@ -349,6 +349,10 @@ class Pipeline:
                 _skip(summary, batch, exc)
                 continue
             post.submit(batch, grid)
+            if self.threads is not None and self.threads() < 2:
+                # no core to spare now (another process holds one): the next backbone pass
+                # waits for this batch's heads and sinks rather than fight them for the core
+                post.wait_idle()
         post.finish()
 
     def _finish(self, batch: Sequence[Frame], grid: FeatureGrid, summary: RunSummary) -> None:
