@@ -80,7 +80,20 @@ def _origin_of(ep: md.EntryPoint) -> _Origin:
     dist = ep.dist
     if dist is None:
         return _Origin(ep.name, "<unknown>", "")
-    return _Origin(ep.name, dist.metadata["Name"], dist.version)
+    return _Origin(ep.name, *_name_and_version(dist))
+
+
+_DISTRIBUTIONS: dict[str, tuple[str, str]] = {}
+"""(name, version) per installed distribution's metadata folder: each lookup parses its
+METADATA file, and every entry point of a distribution asks again (57 times a command)."""
+
+
+def _name_and_version(dist: md.Distribution) -> tuple[str, str]:
+    where = str(getattr(dist, "_path", "")) or repr(dist)
+    found = _DISTRIBUTIONS.get(where)
+    if found is None:
+        found = _DISTRIBUTIONS[where] = (dist.metadata["Name"], dist.version)
+    return found
 
 
 class Registry:
