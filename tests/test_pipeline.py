@@ -91,10 +91,10 @@ def test_a_bad_frame_is_skipped_and_the_run_goes_on() -> None:
     pipe = Pipeline(backbone, _heads(backbone, 1), SPEC, [RecordingSink()])
     original = pipe.process
 
-    def flaky(frames):  # type: ignore[no-untyped-def]
+    def flaky(frames, *rest):  # type: ignore[no-untyped-def]
         if frames[0].stamp_ns == 1:
             raise FrameError("corrupt frame")
-        return original(frames)
+        return original(frames, *rest)
 
     pipe.process = flaky  # type: ignore[method-assign]
     summary = pipe.run(ListFrameSource([make_frame(i) for i in range(3)]))

@@ -174,6 +174,8 @@ class Pipeline:
         self.timer = StageTimer()
         self.threads = threads
         self._projector: GroundProjector | None = None
+        self._threads_now = 2
+        """The thread count the governor gave the last backbone pass (2: none given)."""
 
     def projector(self, frame: Frame) -> GroundProjector:
         """The ground projector for this frame's camera, rebuilt only when the geometry changes."""
@@ -185,15 +187,16 @@ class Pipeline:
             )
         return p
 
-    def process(self, frames: Sequence[Frame]) -> list[Estimate]:
-        """Estimates for a batch of frames (one backbone pass for the batch)."""
-        return self.estimate(frames, self.encode(frames))
+    def process(self, frames: Sequence[Frame], batch: torch.Tensor | None = None) -> list[Estimate]:
+        """Estimates for a batch of frames (one backbone pass for the batch; ``batch``: their
+        backbone input if it was made ahead)."""
+        return self.estimate(frames, self.encode(frames, batch))
 
     def encode(self, frames: Sequence[Frame], batch: torch.Tensor | None = None) -> FeatureGrid:
         """Preprocess a batch of frames (unless ``batch``, their input made ahead, is given)
         and run the backbone once on it."""
         if self.threads is not None:
-            self.threads()
+            self._threads_now = self.threads()
         if batch is None:
             with self.timer("preprocess"):
                 batch = self.backbone.preprocess([f.image for f in frames])
@@ -326,7 +329,8 @@ class Pipeline:
     ) -> None:
         for batch in batches:
             try:
-                estimates = self.estimate(batch, self.encode(batch, reader.prepared(batch)))
+                ready = reader.prepared(batch)
+                estimates = self.process(batch) if ready is None else self.process(batch, ready)
             except FrameError as exc:
                 _skip(summary, batch, exc)
                 continue
@@ -349,7 +353,7 @@ class Pipeline:
                 _skip(summary, batch, exc)
                 continue
             post.submit(batch, grid)
-            if self.threads is not None and self.threads() < 2:
+            if self._threads_now < 2:
                 # no core to spare now (another process holds one): the next backbone pass
                 # waits for this batch's heads and sinks rather than fight them for the core
                 post.wait_idle()
