@@ -183,7 +183,7 @@ def _trail_fields(trail: Trail, m: int, size: float) -> tuple[np.ndarray, np.nda
         block = zero_xy[start : start + 2048]
         d2 = ((block[:, None, :] - trail.points[None, :, :]) ** 2).sum(-1)
         nearest[start : start + 2048] = np.argmin(d2, axis=1)
-    return dist * texel, nearest[labels - 1]
+    return dist * texel, nearest[np.asarray(labels, np.int64) - 1]
 
 
 def _background(cfg: WorldConfig, rng: np.random.Generator, m: int) -> np.ndarray:
