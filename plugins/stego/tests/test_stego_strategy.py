@@ -178,7 +178,8 @@ def test_fit_and_label_time_at_full_size(
     scene_maker: Callable[..., Scene], capsys: pytest.CaptureFixture[str]
 ) -> None:
     """N = 500 frames of D = 472 (EfficientNet-Lite0) features on 32x32 patches: fit within
-    60 s on the 2-core machine the target was set on, a label within 2 ms.
+    60 s on the 2-core machine the target was set on, a label within 2 ms (both scaled by how
+    much slower one core is here; neither judged on an overloaded machine).
 
     The fit runs on one torch thread (bit-for-bit repeatable), so its time is set by one core's
     speed: it is judged where one core multiplies fp32 matrices at 80 % of the reference
@@ -202,19 +203,23 @@ def test_fit_and_label_time_at_full_size(
             f"wall, {cpu:.1f} s CPU (load {load:.1f}); label: best {min(label_s) * 1e3:.2f} ms, "
             f"median {np.median(label_s) * 1e3:.2f} ms"
         )
-    assert min(label_s) <= 2e-3
     shares = label_shares(strategy, scene)
     assert shares["road pos"] >= 0.8 and shares["sky neg"] >= 0.9, shares
     if load > (os.cpu_count() or 1):
-        pytest.skip(f"fit took {wall:.1f} s on an overloaded machine (load {load:.1f}): not judged")
+        pytest.skip(
+            f"fit {wall:.1f} s, label {min(label_s) * 1e3:.2f} ms on an overloaded machine "
+            f"(load {load:.1f}): times not judged"
+        )
     with torch_threads(1):
         rate = matmul_gflops(1024, repeats=5)
-    budget = 60.0 * max(1.0, REFERENCE_GFLOPS / rate)
+    slower = max(1.0, REFERENCE_GFLOPS / rate)
+    budget = 60.0 * slower
     with capsys.disabled():
         print(
             f"one core's fp32 matmul: {rate:.0f} GFLOP/s (reference {REFERENCE_GFLOPS:.0f}): "
-            f"fit budget {budget:.0f} s"
+            f"fit budget {budget:.0f} s, label budget {2.0 * slower:.1f} ms"
         )
+    assert min(label_s) <= 2e-3 * slower
     if rate < 0.8 * REFERENCE_GFLOPS:
         pytest.skip(
             f"fit took {wall:.1f} s; one core here multiplies at {rate:.0f} GFLOP/s, under 80 % of "
