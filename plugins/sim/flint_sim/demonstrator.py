@@ -8,7 +8,9 @@ often (``detours_per_minute``) it leaves: a minimum-cost path (:mod:`flint_sim.d
 it is, through a waypoint several metres to the side, back to the trail further on, over
 traversable ground only (verge, grass, gravel, leaf litter) and clear of obstacles. Before each
 command a short rollout of the footprint is checked against the material map; on the trail the
-driver falls back to the centre line, on a detour it heads back to the trail.
+driver falls back to the centre line, on a detour it heads back to the trail. Last, a footprint
+guard replaces any command that would bring the footprint, with a margin, onto non-traversable
+ground or an obstacle; a robot it has held moves only in ways that bring it no closer to them.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from flint_sim.config import DriverConfig
@@ -39,9 +42,31 @@ GUARD_S = 0.8
 """How far ahead the footprint guard checks each command."""
 GUARD_MARGIN_M = 0.12
 """The guard's footprint is this much larger on every side (the robot's momentum)."""
+GUARD_STEP_M = 0.05
+"""The guard's rollout is sampled so that no point of the footprint moves further than this
+between two checked poses (well within the margin)."""
 STANDING_TICKS = 10
 """After this many ticks standing, the detour is given up (on the trail: a way on is planned)
-and the guard drops its margin."""
+and the guard holds the robot until it moves on with its footprint ``GUARD_MARGIN_M`` clear.
+The margin is never dropped: meanwhile a move (the usual ones at ``HELD_MPS`` at most, or backing
+up) must keep the footprint's clearance at least the lesser of ``GUARD_MARGIN_M`` and the
+clearance it has now, all along a finely sampled rollout and with a turn's slip to spare
+(:meth:`Demonstrator.keeps_clearance`)."""
+HELD_MPS = 0.25
+"""How fast a robot the guard holds may creep on or back up."""
+SWEEP_STEP_M = 0.02
+"""The held guard's rollout is sampled so finely that no point of the footprint moves further
+than this between two checked poses (a corner turning on the spot included)."""
+OUTLINE_STEP_M = 0.02
+"""Spacing of the samples along the chassis outline whose clearance the guard checks."""
+SLIP_MPS_PER_RADPS = 0.5
+"""A skid-steer turning does not follow the unicycle: in the simulator the Husky's travel
+strays from a turning command's arc by up to about this much (m/s) per rad/s of the command's
+yaw rate (forwards or back; about 0.3 sideways), and by 0.02 m/s going straight. The held
+guard asks this much more clearance of a turning move, growing over ``SLIP_S``."""
+SLIP_S = 0.3
+"""How long a command's slip carries the footprint before the next commands correct it (one
+control tick, then the wheels' lag)."""
 HEADING_GAIN = 2.0
 """Yaw rate per radian of heading error towards the detour path's look-ahead point."""
 DETOUR_RUNUP_M = 2.5
@@ -84,6 +109,51 @@ def on_traversable(layout: Layout, points: np.ndarray) -> bool:
     return bool(_TRAVERSABLE[layout.material_at(points)].all())
 
 
+def footprint_outline(step_m: float = OUTLINE_STEP_M) -> np.ndarray:
+    """(P, 2) body-frame samples of the chassis outline, corners included, at most ``step_m``
+    apart, and a coarse grid inside it (for ground that fits between the sides)."""
+    half = 0.5 * np.array(FOOTPRINT_M)
+    corners = half * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    samples = []
+    for a, b in zip(corners, np.roll(corners, -1, axis=0), strict=True):
+        n = int(np.ceil(np.linalg.norm(b - a) / step_m))
+        samples.append(a + np.linspace(0.0, 1.0, n, endpoint=False)[:, None] * (b - a))
+    gx, gy = np.meshgrid(np.linspace(-2 / 3, 2 / 3, 3) * half[0], [-half[1] / 2, half[1] / 2])
+    return np.concatenate([*samples, np.stack([gx.ravel(), gy.ravel()], axis=1)])
+
+
+_OUTLINE = footprint_outline()
+
+
+def clearance_map(layout: Layout) -> np.ndarray:
+    """(M, M) float32 signed clearance (metres) of each texel from non-traversable ground:
+    about the distance from its centre to the nearest boundary between traversable and
+    non-traversable texels, positive on traversable ground and negative on the rest (the sign
+    is what :func:`on_traversable` says of a point in the texel)."""
+    free = _TRAVERSABLE[layout.material].astype(np.uint8)
+    to_bad = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    to_free = cv2.distanceTransform(1 - free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    signed = np.where(free > 0, np.asarray(to_bad) - 0.5, 0.5 - np.asarray(to_free))
+    return (signed * layout.texel_m).astype(np.float32)
+
+
+def rollout(
+    xy: np.ndarray, yaw: float, cmd: Command, seconds: float, step_m: float = SWEEP_STEP_M
+) -> tuple[np.ndarray, np.ndarray]:
+    """Poses ((S, 2) positions, (S,) yaws) of the unicycle driving ``cmd`` for ``seconds`` from
+    (xy, yaw), the first the start, spaced so that no point of the footprint moves further than
+    ``step_m`` between two (exact arcs, not Euler steps)."""
+    sweep = (abs(cmd.v) + abs(cmd.omega) * HALF_DIAGONAL_M) * seconds
+    t = np.linspace(0.0, seconds, max(2, int(np.ceil(sweep / step_m)) + 1))
+    yaws = yaw + cmd.omega * t
+    if abs(cmd.omega) > 1e-9:
+        r = cmd.v / cmd.omega
+        dx, dy = r * (np.sin(yaws) - np.sin(yaw)), r * (np.cos(yaw) - np.cos(yaws))
+    else:
+        dx, dy = cmd.v * t * np.cos(yaw), cmd.v * t * np.sin(yaw)
+    return np.stack([xy[0] + dx, xy[1] + dy], axis=1), yaws
+
+
 class Demonstrator:
     """Trail follower; call :meth:`command` at the control rate with the current base pose."""
 
@@ -102,6 +172,11 @@ class Demonstrator:
         self.planner = DetourPlanner(layout, obstacles, HALF_DIAGONAL_M, cfg.clearance_m)
         self.rescue = self.planner.with_margin(HALF_DIAGONAL_M)
         """Tighter grid (no clearance) to get back when the detour grid has no way."""
+        self.obstacle_xy = np.array([c for c, _ in obstacles], dtype=np.float64).reshape(-1, 2)
+        self.obstacle_radius = np.array([r for _, r in obstacles], dtype=np.float64)
+        """Obstacles' centres and radii (circles that may be larger than what collides: a
+        log's is half its length), kept ``GUARD_MARGIN_M`` clear by the guard."""
+        self._clearance: np.ndarray | None = None
         self.path: np.ndarray | None = None
         """The detour being driven ((N, 2) world points), None on the trail."""
         self.path_index = 0
@@ -113,9 +188,15 @@ class Demonstrator:
         self.held = 0
         """Control ticks spent standing off the trail because no way back was found."""
         self.guarded = 0
-        """Commands the footprint guard replaced (slower, turning on the spot, standing)."""
+        """Commands the footprint guard replaced (slower, turning on the spot, backing up,
+        standing)."""
+        self.held_guarded = 0
+        """Commands the guard chose for a robot it held (:meth:`_held`)."""
         self.standing = 0
         """Consecutive ticks the guard has made the robot stand."""
+        self.hemmed = False
+        """The guard has held the robot (``STANDING_TICKS`` standing) and it has not moved on
+        ``GUARD_MARGIN_M`` clear since: moves must keep their clearance (:meth:`_held`)."""
         self.index: int | None = None
         self.offset = 0.0
         self.steer_noise = 0.0
@@ -301,32 +382,108 @@ class Demonstrator:
 
     def _guarded(self, xy: np.ndarray, yaw: float, cmd: Command) -> Command:
         """The last line of the guarantee: the first of the command, a slower one, a turn on
-        the spot either way or standing still whose footprint stays on traversable ground over
-        the next ``GUARD_S`` (counted in ``guarded`` when it is not the command itself)."""
+        the spot either way or standing still whose footprint, grown by ``GUARD_MARGIN_M``,
+        stays on traversable ground and off the obstacles over the next ``GUARD_S`` (counted in
+        ``guarded`` when it is not the command itself). Once the robot has stood
+        ``STANDING_TICKS`` the margin may be what holds it (a hazard closer than that):
+        :meth:`_held` decides instead, until the robot moves on ``GUARD_MARGIN_M`` clear."""
+        if self.standing >= STANDING_TICKS or self.hemmed:
+            return self._held(xy, yaw, cmd)
         options = [cmd, Command(cmd.v * 0.5, cmd.omega), Command(0.0, cmd.omega)]
         options += [Command(0.0, -cmd.omega), Command(0.0, 0.0)]
-        margin = GUARD_MARGIN_M if self.standing < STANDING_TICKS else 0.0
         for k, option in enumerate(options):
-            if k == len(options) - 1 or self._footprint_clear(xy, yaw, option, margin):
-                self.guarded += k > 0
-                # turning on the spot is no way on either: it counts as standing
-                self.standing = self.standing + 1 if k >= 2 else 0
-                if k > 0:
-                    self.v = option.v
-                return option
+            if k == len(options) - 1 or self._footprint_clear(xy, yaw, option):
+                return self._chose(options, k)
         return options[-1]
 
-    def _footprint_clear(
-        self, xy: np.ndarray, yaw: float, cmd: Command, margin_m: float = GUARD_MARGIN_M
-    ) -> bool:
-        steps = 4
-        dt = GUARD_S / steps
-        for _ in range(steps):
-            yaw += cmd.omega * dt
-            xy = xy + cmd.v * dt * np.array([np.cos(yaw), np.sin(yaw)])
-            if not on_traversable(self.layout, footprint_points(xy, yaw, 6, margin_m)):
-                return False
-        return True
+    def _held(self, xy: np.ndarray, yaw: float, cmd: Command) -> Command:
+        """The guard of a robot it has held: the first of the command (at ``HELD_MPS`` at most),
+        a slower one, turning on the spot towards the command's side, backing up (turning that
+        way, straight), turning on the spot the other way, backing up turning the other way, or
+        standing still, that :meth:`keeps_clearance`: no move brings the footprint closer to
+        bad ground or an obstacle than it is, or than ``GUARD_MARGIN_M`` where it is further.
+        It holds the robot (``hemmed``) until it moves on, not turning on the spot or backing,
+        ``GUARD_MARGIN_M`` clear of bad ground."""
+        w, back = cmd.omega, -HELD_MPS
+        if cmd.v > HELD_MPS:  # it creeps: the rollout is all it has, no margin for momentum
+            cmd = Command(HELD_MPS, w)
+            self.v = HELD_MPS
+        moves = [cmd, Command(cmd.v * 0.5, w), Command(0.0, w), Command(back, w)]
+        moves += [Command(back, 0.0), Command(0.0, -w), Command(back, -w)]
+        # without a turn in the command, "turning on the spot" is standing: not before backing up
+        options = [*dict.fromkeys(m for m in moves if m.v or m.omega), Command(0.0, 0.0)]
+        now = self.clearance(xy[None, :], np.array([yaw]))[0]
+        self.held_guarded += 1
+        for k, option in enumerate(options):
+            if k == len(options) - 1 or self.keeps_clearance(xy, yaw, option, now):
+                # held until it moves on with the margin to spare from the ground (the circles
+                # of obstacles are rough: a held robot only never gets closer to them)
+                self.hemmed = k >= 2 or bool(now[0] < GUARD_MARGIN_M)
+                return self._chose(options, k)
+        return options[-1]
+
+    def _chose(self, options: list[Command], k: int) -> Command:
+        """Option ``k`` of the guard's list: counted, and the driver's speed follows it."""
+        self.guarded += k > 0
+        # turning on the spot or backing up is no way on either: it counts as standing
+        self.standing = self.standing + 1 if k >= 2 else 0
+        if k > 0:
+            self.v = max(options[k].v, 0.0)
+        return options[k]
+
+    def ground_clearance(self, xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        """(S,) least signed distance (metres) of the footprint's outline at poses ((S, 2)
+        positions, (S,) yaws) to non-traversable ground (:func:`clearance_map`; negative on
+        it). At least ``m``: the footprint grown by ``m`` on every side (corners rounded) is
+        clear of it, to within the sampling (``OUTLINE_STEP_M``) and the texel grid."""
+        if self._clearance is None:  # once per layout
+            self._clearance = clearance_map(self.layout)
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        bx, by = _OUTLINE[None, :, 0], _OUTLINE[None, :, 1]
+        pts = np.stack([xy[:, :1] + c * bx - s * by, xy[:, 1:] + s * bx + c * by], axis=-1)
+        iy, ix = self.layout.texel_index(pts)
+        return self._clearance[iy, ix].min(axis=1).astype(np.float64)
+
+    def clearance(self, xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        """(S, 2) clearance (metres) of the footprint at poses ((S, 2) positions, (S,) yaws):
+        :meth:`ground_clearance`, and the chassis rectangle's least signed distance to the
+        obstacles' circles (exact, for those that could come within ``GUARD_MARGIN_M``; else
+        ``inf``)."""
+        out = np.full((len(xy), 2), np.inf)
+        out[:, 0] = self.ground_clearance(xy, yaw)
+        # obstacles further than this from the first pose are more than the margin clear
+        reach = HALF_DIAGONAL_M + GUARD_MARGIN_M + float(np.linalg.norm(xy - xy[0], axis=1).max())
+        near = np.linalg.norm(self.obstacle_xy - xy[0], axis=1) < reach + self.obstacle_radius
+        if near.any():  # the rectangle's signed distance from each obstacle's centre
+            c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+            d = self.obstacle_xy[near][None, :, :] - xy[:, None, :]
+            along, across = c * d[..., 0] + s * d[..., 1], c * d[..., 1] - s * d[..., 0]
+            out_x = np.abs(along) - 0.5 * FOOTPRINT_M[0]
+            out_y = np.abs(across) - 0.5 * FOOTPRINT_M[1]
+            outside = np.hypot(np.maximum(out_x, 0.0), np.maximum(out_y, 0.0))
+            gap = outside + np.minimum(np.maximum(out_x, out_y), 0.0) - self.obstacle_radius[near]
+            out[:, 1] = gap.min(axis=1)
+        return out
+
+    def keeps_clearance(self, xy: np.ndarray, yaw: float, cmd: Command, now: np.ndarray) -> bool:
+        """Whether each of the footprint's clearances (:meth:`clearance`; ``now`` at the start)
+        stays at least the lesser of ``GUARD_MARGIN_M`` and what it is now, over the next
+        ``GUARD_S`` of ``cmd``, on a rollout sampled every ``SWEEP_STEP_M`` of the footprint's
+        travel, with the slip a turn may add (``SLIP_MPS_PER_RADPS``) to spare: a move may keep
+        its distance from bad ground or gain some, never lose any it does not have to spare."""
+        poses, yaws = rollout(xy, yaw, cmd, GUARD_S)
+        t = np.linspace(0.0, GUARD_S, len(yaws))[1:]  # the rollout's sample times
+        slip = SLIP_MPS_PER_RADPS * abs(cmd.omega) * np.minimum(t, SLIP_S)
+        kept = self.clearance(poses[1:], yaws[1:]) - slip[:, None]
+        return bool(np.all(kept >= np.minimum(now, GUARD_MARGIN_M)))
+
+    def _footprint_clear(self, xy: np.ndarray, yaw: float, cmd: Command) -> bool:
+        """Whether the footprint grown by ``GUARD_MARGIN_M`` stays on traversable ground and
+        off the obstacles' circles over the next ``GUARD_S`` of ``cmd`` (:meth:`clearance`), on
+        a rollout sampled every ``GUARD_STEP_M`` of the footprint's travel (the guard of a
+        robot it has not held)."""
+        poses, yaws = rollout(xy, yaw, cmd, GUARD_S, GUARD_STEP_M)
+        return bool(self.clearance(poses[1:], yaws[1:]).min() >= GUARD_MARGIN_M)
 
     def _steer(self, xy: np.ndarray, yaw: float, i: int) -> float:
         """Yaw rate: along the detour if one is being driven, else along the trail.

@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 
 from flint_sim.config import DriverConfig
-from flint_sim.demonstrator import Command
+from flint_sim.demonstrator import (
+    GUARD_MARGIN_M,
+    GUARD_S,
+    STANDING_TICKS,
+    Command,
+    Demonstrator,
+    footprint_points,
+    on_traversable,
+)
 from flint_sim.ontology import C
+from flint_sim.robot import FOOTPRINT_M
 from flint_sim.simulation import CmdSample, OdomSample, Simulation
+from flint_sim.terrain import Layout, Trail
 
 
 def _drive(world, seed: int, seconds: float, driver: DriverConfig | None = None):
@@ -146,3 +158,112 @@ def test_the_driver_keeps_to_the_clear_side_where_a_hazard_eats_into_the_trail(
                 if left - keep >= -(right - keep):  # room enough for the chassis
                     assert high <= left - keep + 1e-9 and low >= -(right - keep) - 1e-9
         assert narrowed > 0, "no trail point narrowed by a hazard in this world"
+
+
+_MUD_CENTRE, _MUD_RADIUS = np.array([4.1, 1.75]), 1.0
+_START = np.array([4.9, 0.3])
+"""Where the guard tests stand, facing along the trail (+y): on a bend, beside the mud."""
+
+
+def _bend_with_mud(mud: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> Layout:
+    """A 16 m world of dirt trail at 2 cm texels, the trail a circle of 5 m radius (a bend
+    everywhere), mud where ``mud(x, y)`` holds (default: a disc just inside the bend, ahead
+    of ``_START``)."""
+    size, px = 16.0, 800
+    centres = (np.arange(px) + 0.5) * (size / px) - size / 2
+    gx, gy = np.meshgrid(centres, centres)  # [iy, ix]: iy grows with y
+    material = np.full((px, px), C.DIRT_TRAIL, np.uint8)
+    if mud is None:
+        material[np.hypot(gx - _MUD_CENTRE[0], gy - _MUD_CENTRE[1]) < _MUD_RADIUS] = C.MUD
+    else:
+        material[mud(gx, gy)] = C.MUD
+    theta = np.linspace(0.0, 2 * np.pi, 126, endpoint=False)
+    trail = Trail(
+        points=5.0 * np.stack([np.cos(theta), np.sin(theta)], axis=1),
+        half_width=np.full(126, 1.5),
+        material=np.full(126, C.DIRT_TRAIL, np.uint8),
+        edge_noise_m=0.0,
+    )
+    return Layout(
+        size_m=size,
+        heights=np.zeros((9, 9), np.float32),
+        material=material,
+        region=np.ones((px, px), np.uint16),
+        trail_distance=np.abs(np.hypot(gx, gy) - 5.0).astype(np.float32),
+        trail=trail,
+    )
+
+
+def _mud_gap(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """(S,) metres from the footprint at each pose to the mud disc (negative: in it), from
+    the geometry itself (a dense grid over the chassis), not from the texel grid."""
+    length, width = FOOTPRINT_M
+    gx, gy = np.meshgrid(
+        np.linspace(-length / 2, length / 2, 51), np.linspace(-width / 2, width / 2, 35)
+    )
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    px = xy[:, :1] + c * gx.ravel() - s * gy.ravel()
+    py = xy[:, 1:] + s * gx.ravel() + c * gy.ravel()
+    return (np.hypot(px - _MUD_CENTRE[0], py - _MUD_CENTRE[1]) - _MUD_RADIUS).min(axis=1)
+
+
+def _swept(xy: np.ndarray, yaw: float, cmd: Command) -> tuple[np.ndarray, np.ndarray]:
+    """Poses every 2 ms of the unicycle driving ``cmd`` for the guard's ``GUARD_S``."""
+    t = np.linspace(0.0, GUARD_S, 401)
+    yaws = yaw + cmd.omega * t
+    if abs(cmd.omega) < 1e-12:
+        return xy + cmd.v * t[:, None] * np.array([np.cos(yaw), np.sin(yaw)]), yaws
+    r = cmd.v / cmd.omega
+    offset = np.stack([np.sin(yaws) - np.sin(yaw), np.cos(yaw) - np.cos(yaws)], axis=1)
+    return xy + r * offset, yaws
+
+
+@pytest.mark.parametrize("yaw_offset", [-0.3, 0.0, 0.3])
+def test_a_held_robot_never_moves_closer_to_the_mud_beside_it(yaw_offset: float) -> None:
+    """Beside a mud patch at a bend, held by its guard (it has stood ``STANDING_TICKS``), the
+    driver may still move, but no command the guard lets through sweeps the footprint (corners
+    turning on the spot included, between any two rollout samples) closer to the mud than it
+    is, or than the margin where it is further. The guard used to drop its margin here: on a
+    10-minute arid drive (seed 13) it turned the held robot on the spot until the footprint
+    was within a texel of a mud patch, where the robot stood until it slid into the mud."""
+    layout = _bend_with_mud()
+    driver = Demonstrator(layout, DriverConfig(), np.random.default_rng(0), 0.1)
+    xy, yaw = _START, np.pi / 2 + yaw_offset
+    assert on_traversable(layout, footprint_points(xy, yaw, 12))
+    now = float(_mud_gap(xy[None, :], np.array([yaw]))[0])
+    assert 0.0 < now < GUARD_MARGIN_M, f"the start is {now:.3f} m from the mud"
+    tolerance = layout.texel_m  # the guard sees the mud on the texel grid
+    moved = 0
+    for v in (0.1, 0.3, 0.8):
+        for omega in (-1.0, -0.4, 0.0, 0.4, 1.0):
+            driver.standing, driver.hemmed = STANDING_TICKS, False
+            out = driver._guarded(xy, yaw, Command(v, omega))
+            gap = _mud_gap(*_swept(xy, yaw, out))
+            assert gap.min() >= min(now, GUARD_MARGIN_M) - tolerance, (
+                f"command ({v}, {omega}) became ({out.v}, {out.omega}): the footprint comes "
+                f"within {gap.min():.3f} m of the mud, {now:.3f} m at the start"
+            )
+            moved += out != Command(0.0, 0.0)
+    assert moved > 0, "held beside the mud it only ever stands: it must find a way out"
+
+
+def test_the_guard_sees_a_strip_of_mud_narrower_than_its_old_samples() -> None:
+    """A 4 cm strip of mud ahead, between where the guard's old 6 x 6 grid over the footprint
+    fell: the guard still keeps the footprint off it, whatever the speed (a 10-minute arid
+    drive, seed 13, drove into such an intrusion the old grid never saw)."""
+    left = _START[0] + 0.30  # the robot's right side (it faces +y) is 0.335 m out
+
+    def strip(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return (x > left) & (x < left + 0.04) & (y > _START[1] + 0.65)
+
+    layout = _bend_with_mud(strip)
+    driver = Demonstrator(layout, DriverConfig(), np.random.default_rng(0), 0.1)
+    yaw = np.pi / 2
+    assert on_traversable(layout, footprint_points(_START, yaw, 12))
+    for v in (0.3, 0.8, 1.5):
+        driver.standing, driver.hemmed = 0, False
+        out = driver._guarded(_START, yaw, Command(v, 0.0))
+        swept = [footprint_points(p, a, 41) for p, a in zip(*_swept(_START, yaw, out), strict=True)]
+        assert on_traversable(layout, np.concatenate(swept)), (
+            f"({v}, 0) became ({out.v}, {out.omega}): the footprint runs into the strip"
+        )
