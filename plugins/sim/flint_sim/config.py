@@ -150,10 +150,18 @@ class WorldConfig:
     tall_grass_patches: int = 10
     """Tall-grass patches beside the trail, on top of the background's tall grass (which the
     verge mostly keeps back): with ``edge_hazards`` some line the trail's edge."""
-    edge_hazards: float = 0.5
+    edge_hazards: float = 0.75
     """Share of the water, mud, rubble and tall-grass patches placed at the trail's edge (eating
     into the verge and the trail's side, the centre line kept drivable) instead of beyond the
     verge."""
+    clear_middle_m: float = 0.7
+    """Half width around the trail's centre line that no hazard covers (at least half the trail's
+    own half width): the Husky (0.67 m wide) fits with room to spare, so edge hazards reach
+    close beside its wheels, where the camera's bottom rows see them, and the driver keeps to
+    the clear side as a person would."""
+    verge_obstacles: float = 0.5
+    """Share of the bushes, rocks, logs and trees stood in the verge, just off the trail
+    surface (the rest beyond the verge): a trail lined with obstacles close beside the robot."""
     relief_range_m: list[float] = field(default_factory=lambda: [0.5, 1.0])
     """Per-log range of the terrain's ``relief_m`` (flat to hilly); empty = ``relief_m``."""
     patch_radius_m: list[float] = field(default_factory=lambda: [1.0, 3.0])
@@ -261,7 +269,7 @@ class DriverConfig:
     """Duration range of a stop."""
     margin_m: float = 0.25
     """Clearance kept between the robot's footprint and the trail edge."""
-    detours_per_minute: float = 3.0
+    detours_per_minute: float = 5.0
     """Mean rate of detours off the trail (0 = never leave it): a planned drive over
     traversable off-trail ground (verge, gravel, grass, leaf litter) that rejoins the trail."""
     detour_length_m: list[float] = field(default_factory=lambda: [12.0, 35.0])

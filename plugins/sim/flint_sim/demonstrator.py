@@ -310,10 +310,16 @@ class Demonstrator:
         keep = self.cfg.margin_m + HALF_DIAGONAL_M
         bound = self.max_offset(i)
         left, right = min(bound, ahead[0] - keep), min(bound, ahead[1] - keep)
+        if left >= -right:
+            return -right, left
+        # Beside the hazard the trail surface with its margin is too narrow: the ground's own
+        # room (the verge is traversable) bounds the offset, nearest the centre line it allows.
+        left, right = ahead[0] - keep, ahead[1] - keep
         if left < -right:  # narrower than the chassis with its margin: the middle of what's there
             mid = 0.5 * (left - right)
             return mid, mid
-        return -right, left
+        x = min(max(0.0, -right), left)
+        return x, x
 
     def _update_noise(self, i: int) -> None:
         cfg, dt = self.cfg, self.dt

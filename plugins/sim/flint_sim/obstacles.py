@@ -118,32 +118,46 @@ def _log(cfg: WorldConfig, rng: np.random.Generator) -> tuple[list[Part], float]
     return [part], length / 2
 
 
+VERGE_GAP_M = 0.25
+"""An obstacle in the verge stands at least this far past the trail surface's nominal edge
+(beyond its ragged edge noise, so the trail itself stays free)."""
+
 _MAKERS = {C.TREE: _tree, C.BUSH: _bush, C.ROCK: _rock, C.LOG: _log}
 
 
 def _candidate(
     layout: Layout, cfg: WorldConfig, radius: float, rng: np.random.Generator
-) -> np.ndarray:
-    """A position beside the trail: mostly near it, some anywhere in the world."""
+) -> tuple[np.ndarray, bool]:
+    """A position beside the trail: mostly near it, some anywhere in the world, a share
+    (``verge_obstacles``) in the verge just off the trail surface. Returns (xy, in the verge)."""
     trail = layout.trail
     if rng.uniform() < 0.25:
-        return rng.uniform(-cfg.size_m / 2 + 1, cfg.size_m / 2 - 1, 2)
+        return rng.uniform(-cfg.size_m / 2 + 1, cfg.size_m / 2 - 1, 2), False
     i = int(rng.integers(0, len(trail.points)))
     normal = trail.tangent(i)[::-1] * np.array([-1.0, 1.0])
+    side = rng.choice([-1.0, 1.0])
+    if rng.uniform() < cfg.verge_obstacles:
+        offset = trail.half_width[i] + VERGE_GAP_M + radius + rng.uniform(0, cfg.trail.verge_m)
+        return trail.points[i] + side * offset * normal, True
     base = trail.half_width[i] + cfg.trail.verge_m + radius + 0.6
     offset = base + min(rng.exponential(cfg.obstacle_band_m / 3), cfg.obstacle_band_m)
-    return trail.points[i] + rng.choice([-1.0, 1.0]) * offset * normal
+    return trail.points[i] + side * offset * normal, False
 
 
 def _clear(
-    layout: Layout, cfg: WorldConfig, xy: np.ndarray, radius: float, placed: list[Obstacle]
+    layout: Layout,
+    cfg: WorldConfig,
+    xy: np.ndarray,
+    radius: float,
+    placed: list[Obstacle],
+    in_verge: bool = False,
 ) -> bool:
     if np.any(np.abs(xy) > cfg.size_m / 2 - 1):
         return False
     iy, ix = layout.texel_index(xy)
     nearest = layout.trail.nearest(xy)
-    clearance = layout.trail.half_width[nearest] + cfg.trail.verge_m + radius + 0.5
-    if layout.trail_distance[iy, ix] < clearance:
+    verge = VERGE_GAP_M if in_verge else cfg.trail.verge_m + 0.5
+    if layout.trail_distance[iy, ix] < layout.trail.half_width[nearest] + verge + radius:
         return False
     if layout.material[iy, ix] in (by_name("water").id, by_name("mud").id):
         return False
@@ -158,8 +172,8 @@ def place_obstacles(layout: Layout, cfg: WorldConfig, rng: np.random.Generator) 
         for _ in range(count):
             parts, radius = _MAKERS[cls](cfg, rng)
             for _attempt in range(30):
-                xy = _candidate(layout, cfg, radius, rng)
-                if _clear(layout, cfg, xy, radius, placed):
+                xy, in_verge = _candidate(layout, cfg, radius, rng)
+                if _clear(layout, cfg, xy, radius, placed, in_verge):
                     yaw = float(rng.uniform(0, 2 * np.pi))
                     placed.append(Obstacle(int(cls), xy, yaw, radius, parts, cls == C.LOG))
                     break

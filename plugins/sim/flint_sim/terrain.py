@@ -21,8 +21,8 @@ from flint_sim.noise import draw, fbm
 from flint_sim.ontology import CLASSES, GROUND, TRAVERSABLE, by_name
 
 TRAIL_SPACING_M = 0.25
-TRAIL_CLEAR_M = 1.25
-"""Half width around the centre line that edge hazards never cover (the Husky fits in it)."""
+MIN_CLEAR_MIDDLE_M = 0.5
+"""Smallest ``clear_middle_m``: half the Husky's 0.67 m width and the driver's guard margin."""
 
 
 @dataclass
@@ -326,7 +326,7 @@ def generate_layout(cfg: WorldConfig, rng: np.random.Generator) -> Layout:
     material[verge] = _ground_class(cfg.trail.verge_material)
     on_trail = (ragged < trail.half_width[nearest]) & ~edge_patches
     material[on_trail] = trail.material[nearest][on_trail]
-    middle = dist < np.maximum(trail.half_width[nearest] * 0.5, TRAIL_CLEAR_M)
+    middle = dist < np.maximum(trail.half_width[nearest] * 0.5, cfg.clear_middle_m)
     material[middle] = trail.material[nearest][middle]  # the centre line stays drivable
     n_v = cfg.terrain_cells + 1
     dist_v = cv2.resize(dist, (n_v, n_v), interpolation=cv2.INTER_LINEAR)
@@ -335,6 +335,11 @@ def generate_layout(cfg: WorldConfig, rng: np.random.Generator) -> Layout:
 
 
 def _check_traversable_corridor(cfg: WorldConfig) -> None:
+    if cfg.clear_middle_m < MIN_CLEAR_MIDDLE_M:
+        raise ConfigError(
+            f"world.clear_middle_m={cfg.clear_middle_m} leaves no room for a Husky between edge "
+            f"hazards: use at least {MIN_CLEAR_MIDDLE_M} m (half its width plus the driver's margin)"
+        )
     for name in (cfg.trail.material, cfg.trail.verge_material):
         if by_name(name).traversable != TRAVERSABLE:
             raise ConfigError(f"trail surfaces must be traversable for a Husky; {name!r} is not")

@@ -141,22 +141,28 @@ def test_obstacles_collide(world) -> None:
 def test_the_driver_keeps_to_the_clear_side_where_a_hazard_eats_into_the_trail(
     world_factory,
 ) -> None:
-    """Where a hazard at the edge narrows the trail, the lateral offset's bound on that side
-    narrows with it: the chassis with its margin stays off the hazard."""
-    from flint_sim.demonstrator import HALF_DIAGONAL_M
+    """Where a hazard at the edge narrows the trail over the next metres, the lateral offset's
+    bound on that side narrows with it: the chassis with its margin stays off the hazard where
+    the ground leaves room for it, and keeps to the middle of the gap where it does not."""
+    from flint_sim.demonstrator import HALF_DIAGONAL_M, ROOM_AHEAD_M
+    from flint_sim.terrain import TRAIL_SPACING_M
 
     with Simulation(world_factory(edge_hazards=1.0), 1) as sim:
         driver = sim.driver
         keep = driver.cfg.margin_m + HALF_DIAGONAL_M
+        n = len(driver.trail.points)
+        window = np.arange(round(ROOM_AHEAD_M / TRAIL_SPACING_M))
         narrowed = 0
-        for i in range(len(driver.trail.points)):
+        for i in range(n):
             low, high = driver.offset_bounds(i)
             assert low <= high
-            left, right = driver.room[i]
+            left, right = driver.room[(i + window) % n].min(axis=0)
             if min(left, right) < driver.trail.half_width[i]:  # a hazard eats into a side
                 narrowed += 1
                 if left - keep >= -(right - keep):  # room enough for the chassis
                     assert high <= left - keep + 1e-9 and low >= -(right - keep) - 1e-9
+                else:
+                    assert low == high == pytest.approx(0.5 * ((left - keep) - (right - keep)))
         assert narrowed > 0, "no trail point narrowed by a hazard in this world"
 
 

@@ -7,9 +7,9 @@ import pytest
 
 from flint.core.errors import ConfigError
 from flint_sim.config import biome_names, load_biome
-from flint_sim.obstacles import place_obstacles
+from flint_sim.obstacles import VERGE_GAP_M, place_obstacles
 from flint_sim.ontology import CLASSES, GROUND, TRAVERSABLE, by_name, lut
-from flint_sim.terrain import TRAIL_CLEAR_M, generate_layout
+from flint_sim.terrain import generate_layout
 from flint_sim.texture import paint_terrain
 
 TRAV = lut("traversable") == TRAVERSABLE
@@ -28,7 +28,9 @@ def test_same_seed_same_world_other_seed_other_world(world) -> None:
 
 def test_trail_middle_is_traversable_and_hazards_meet_its_edge(world) -> None:
     lay = _layout(world)
-    middle = lay.trail_distance.ravel() < min(TRAIL_CLEAR_M, 0.5 * lay.trail.half_width.min())
+    middle = lay.trail_distance.ravel() < min(
+        world.clear_middle_m, 0.5 * lay.trail.half_width.min()
+    )
     assert middle.sum() > 1000
     assert TRAV[lay.material.ravel()[middle]].all()
     assert lay.material_at(lay.trail.points).tolist() == lay.trail.material.tolist()
@@ -57,14 +59,28 @@ def test_relief_is_gentle(world) -> None:
     assert np.percentile(slope, 99) < 0.35  # under ~20 degrees nearly everywhere
 
 
-def test_obstacles_keep_off_the_trail(world) -> None:
+def _edge_gap(lay, o) -> float:
+    """Metres between an obstacle's circle and the trail surface's nominal edge."""
+    d = np.linalg.norm(lay.trail.points - o.xy, axis=1) - lay.trail.half_width
+    return float(d.min() - o.radius)
+
+
+def test_obstacles_keep_off_the_trail_and_some_line_it(world) -> None:
     lay = _layout(world)
     obstacles = place_obstacles(lay, world, np.random.default_rng(0))
     kinds = {o.cls for o in obstacles}
     assert kinds == {by_name(n).id for n in ("tree", "bush", "rock", "log")}
-    for o in obstacles:
-        d = np.min(np.linalg.norm(lay.trail.points - o.xy, axis=1))
-        assert d > lay.trail.half_width.max() + world.trail.verge_m + o.radius - 0.05
+    gaps = np.array([_edge_gap(lay, o) for o in obstacles])
+    assert gaps.min() > VERGE_GAP_M - 0.1, "an obstacle stands on the trail surface"
+    in_verge = gaps < world.trail.verge_m
+    assert in_verge.sum() >= 0.1 * len(obstacles), "no obstacles close beside the trail"
+
+
+def test_without_verge_obstacles_all_stand_beyond_the_verge(world_factory) -> None:
+    world = world_factory(verge_obstacles=0.0)
+    lay = _layout(world)
+    for o in place_obstacles(lay, world, np.random.default_rng(0)):
+        assert _edge_gap(lay, o) > world.trail.verge_m + 0.4
 
 
 def test_texture_is_not_flat_colour(world) -> None:
@@ -121,3 +137,13 @@ def test_tall_grass_patches_line_the_trail(world_factory) -> None:
         at_edge(tall_grass_patches=12, edge_hazards=1.0),
     )
     assert with_patches > 2 * without + 20, (without, with_patches)
+
+
+def test_edge_hazards_reach_close_beside_the_wheels_but_not_into_the_middle(world_factory) -> None:
+    world = world_factory(clear_middle_m=0.7)
+    lay = _layout(world)
+    d, bad = lay.trail_distance.ravel(), ~TRAV[lay.material.ravel()]
+    assert not bad[d < 0.7].any()
+    assert bad[d < 1.1].any(), "no hazard within 1.1 m of the centre line"
+    with pytest.raises(ConfigError, match="clear_middle_m"):
+        generate_layout(world_factory(clear_middle_m=0.3), np.random.default_rng(0))
