@@ -25,6 +25,7 @@ from flint.core.hood import fit_hood_mask
 from flint.core.interfaces import Backbone, FrameSource
 from flint.core.trajectory import Trajectory
 from flint.core.types import Frame
+from flint.executor.timeline import mark
 from flint.label.runs import Run
 from flint.label.store import (
     read_metadata,
@@ -129,6 +130,8 @@ class FeatureCache:
         views = _HoodSample(hood.frames if hood else 0)
         bar = tqdm(desc=f"features {run.name}", unit="frame", total=total, disable=not progress)
         for batch in _batches(source.frames(), batch_size):
+            if not stamps:
+                mark(f"features {run.name}: first batch")
             grid = backbone.extract([f.image for f in batch]).features
             feats.append(grid.to(torch.float16))
             stamps += [f.stamp_ns for f in batch]

@@ -27,6 +27,7 @@ from flint.core.interfaces import FrameSource, LabelSample, LabelStrategy
 from flint.core.robot import RobotGeometry
 from flint.core.trajectory import Trajectory, check_continuous, stationary
 from flint.core.types import FeatureGrid, Frame, PatchLabels
+from flint.executor.timeline import mark
 from flint.label.cache import FeatureCache
 from flint.label.quality import LabelTally
 from flint.label.runs import Run
@@ -159,6 +160,7 @@ def label_run(
                 break  # a log's frames come in time order: the rest are later chunks'
             continue
         if still is None:
+            mark(f"labels {run.name}: first frame")
             odometry = source.odometry()  # the whole track, lowered once
             _check_horizons(run, odometry, strategies)
             still = _stationary_lookup(odometry, drop)
