@@ -149,6 +149,7 @@ def cluster() -> Iterator[Cluster]:
         "RAY_USAGE_STATS_ENABLED": "0",
         "RAY_AUTH_TOKEN": secrets.token_hex(32),
         "RAY_ADDRESS": "",
+        "FLINT_TIMELINE": str(Path(temp) / "timeline"),  # the workers' marks (one file)
     }
     port = 6300 + secrets.randbelow(600)
     c = Cluster(f"{HEAD_IP}:{port}", env, temp)
@@ -359,6 +360,57 @@ def test_scaling_tasks_per_second_on_one_and_two_workers(
         per_task = (walls["ray, 1 worker"] - walls["local"]) / tasks
         print(f"  ray overhead vs local: {per_task * 1000:+.0f} ms per task (startup included)")
         print(f"  2 workers vs 1: {walls['ray, 1 worker'] / walls['ray, 2 workers']:.2f}x")
+
+
+def _marks(path: Path) -> dict[int, list[tuple[float, str]]]:
+    """Each process's (time, event) in a FLINT_TIMELINE file, in time order."""
+    marks: dict[int, list[tuple[float, str]]] = {}
+    for line in path.read_text().splitlines():
+        t, pid, event = line.split(" ", 2)
+        marks.setdefault(int(pid), []).append((float(t), event.split(" [cpu")[0]))
+    return {pid: sorted(events) for pid, events in marks.items()}
+
+
+WARM_UP = "worker: warm-up starts (arguments unpickled)"
+SETUP = "worker: setup done"
+
+
+def test_workers_build_the_job_before_its_first_task(
+    cluster: Cluster, logs: Path, local: Path, tmp_path: Path
+) -> None:
+    """As soon as the driver connects, each worker builds the backbone and strategies in a
+    warm-up task (while the driver builds its own): the job's first task starts on them built,
+    and no worker builds them twice."""
+    timeline = Path(cluster.env["FLINT_TIMELINE"])
+    timeline.write_text("")
+    assert _label(logs, tmp_path / "warm", *_on(cluster)) == 1
+    _assert_same_as_local(tmp_path / "warm", local)
+    first_task: dict[int, float] = {}  # worker -> when its first task started
+    for pid, events in _marks(timeline).items():
+        tasks = [t for t, e in events if e.startswith("worker: task ")]
+        if not tasks:
+            continue
+        first_task[pid] = tasks[0]
+        names = [e for _, e in events]
+        assert names.count(SETUP) == 1, names
+        if WARM_UP in names:
+            assert next(t for t, e in events if e == SETUP) < tasks[0], names
+    assert first_task, "no worker marked a task"
+    first = min(first_task, key=first_task.__getitem__)
+    assert any(e == WARM_UP for _, e in _marks(timeline)[first])
+
+
+def test_a_ray_started_for_the_job_runs_its_workers_at_the_local_priority(
+    cluster: Cluster, logs: Path, local: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """executor.address='' starts a Ray of its own (1 CPU here) whose workers run at
+    executor.niceness (0, where Ray's default of 15 lets every other process go first)."""
+    timeline = tmp_path / "timeline"
+    monkeypatch.setenv("FLINT_TIMELINE", str(timeline))  # its workers inherit this process's
+    assert _label(logs, tmp_path / "own", "executor=ray", "executor.local_cpus=1") == 1
+    _assert_same_as_local(tmp_path / "own", local)
+    niceness = {e for events in _marks(timeline).values() for _, e in events if "niceness" in e}
+    assert niceness == {"worker: niceness 0"}
 
 
 def test_an_unreachable_address_says_so(logs: Path, tmp_path: Path, capsys: Any) -> None:

@@ -15,7 +15,7 @@ is a bug and propagates, as it would without an executor.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any, ClassVar
@@ -66,6 +66,10 @@ def run_task(work: Work, state: Any, task: Task) -> Outcome:
         return Outcome(task.key, error=f"{type(exc).__name__}: {exc}")
 
 
+OnOutcome = Callable[[Outcome], None]
+"""Called with each task's outcome as it finishes (see :meth:`Executor.map`)."""
+
+
 class Executor(ABC):
     """Runs the tasks of a phase and returns every outcome; a context manager (connects on
     enter, lets go of what it started on exit)."""
@@ -82,11 +86,24 @@ class Executor(ABC):
 
     @abstractmethod
     def map(
-        self, work: Work, tasks: Sequence[Task], *, desc: str, state: Any = None
+        self,
+        work: Work,
+        tasks: Sequence[Task],
+        *,
+        desc: str,
+        state: Any = None,
+        on_outcome: OnOutcome | None = None,
     ) -> dict[str, Outcome]:
         """Every task's outcome, by key. ``state``: live objects the caller already built for
         ``work`` (used where tasks run in the caller's process, never shipped); ``desc``
-        names the phase in the progress line."""
+        names the phase in the progress line; ``on_outcome`` is called here, on the caller's
+        side, with each outcome as it comes in (the other tasks go on meanwhile where they
+        run elsewhere), so the caller can start what waits on only some of them."""
+
+    def prepare(self, work: Work, *, tasks: int = 0) -> None:  # noqa: B027 - nothing to do locally
+        """Start what the coming tasks of ``work`` need, ahead of them (on a cluster: connect,
+        and have up to ``tasks`` workers build ``work``'s live objects while the caller goes on
+        with its own start). Results never depend on it; only how soon the first tasks run."""
 
     def close(self) -> None:  # noqa: B027 - an executor that starts nothing has nothing to close
         """Let go of what :meth:`__enter__` started."""

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from flint.executor.base import Executor, Outcome, Task, Work, check_keys, run_task
+from flint.executor.base import Executor, OnOutcome, Outcome, Task, Work, check_keys, run_task
 from flint.executor.progress import JobProgress
 
 
@@ -30,7 +30,13 @@ class LocalExecutor(Executor):
         self.progress = progress
 
     def map(
-        self, work: Work, tasks: Sequence[Task], *, desc: str, state: Any = None
+        self,
+        work: Work,
+        tasks: Sequence[Task],
+        *,
+        desc: str,
+        state: Any = None,
+        on_outcome: OnOutcome | None = None,
     ) -> dict[str, Outcome]:
         check_keys(tasks)
         if not tasks:
@@ -43,6 +49,8 @@ class LocalExecutor(Executor):
                 progress.started(1)
                 outcomes[task.key] = outcome = run_task(work, live, task)
                 progress.finished(outcome.ok, 0)
+                if on_outcome is not None:
+                    on_outcome(outcome)
         finally:
             progress.close()
         return outcomes

@@ -13,6 +13,7 @@ later one or a reader would take. A task that fails on bad input is not rerun: i
 from __future__ import annotations
 
 import logging
+import os
 import pickle
 import socket
 from collections.abc import Sequence
@@ -21,10 +22,20 @@ from hashlib import sha256
 from typing import Any
 
 from flint.core.errors import ConfigError
-from flint.executor.base import Executor, Outcome, Task, Work, check_keys, run_task
+from flint.executor.base import (
+    Executor,
+    OnOutcome,
+    Outcome,
+    Task,
+    Work,
+    check_keys,
+    run_task,
+)
 from flint.executor.progress import JobProgress
+from flint.executor.timeline import mark
 
 log = logging.getLogger(__name__)
+mark("flint.executor.ray imported")
 
 INSTALL = "pip install 'flint[ray]'"
 POLL_S = 0.5
@@ -52,6 +63,11 @@ class RayOptions:
     """Tasks handed to the cluster at once (0: all; the cluster queues what it cannot run)."""
     local_cpus: int = 0
     """CPUs of the Ray started when address is "" (0: all of this machine's)."""
+    niceness: int = 0
+    """Niceness of the workers of the Ray started when address is "" (Ray's own default, 15,
+    lets every other process on the machine go first; 0 runs tasks at the local executor's
+    priority). A cluster of ``ray start`` keeps its own: RAY_worker_niceness in its
+    environment."""
 
 
 def import_ray() -> Any:
@@ -79,8 +95,14 @@ class RayExecutor(Executor):
             )
         if opts.max_in_flight < 0 or opts.local_cpus < 0:
             raise ConfigError("executor.max_in_flight and executor.local_cpus must be >= 0")
+        if not 0 <= opts.niceness <= 19:
+            raise ConfigError(f"executor.niceness must be in 0..19, got {opts.niceness}")
         self.ray = import_ray()
         self._started = False
+        self._shipped: tuple[str, Any] | None = None
+        """The latest work's hash and its object-store reference (shipped once)."""
+        self._warming: list[Any] = []
+        """The warm-up tasks of :meth:`prepare` (kept referenced until the executor closes)."""
 
     # --- connection ----------------------------------------------------------------------
 
@@ -93,34 +115,60 @@ class RayExecutor(Executor):
         kwargs: dict[str, Any] = {"logging_level": logging.WARNING, "include_dashboard": False}
         if opts.address:
             kwargs["address"] = opts.address
-        elif opts.local_cpus:
-            kwargs["num_cpus"] = opts.local_cpus
+        else:
+            kwargs["_system_config"] = {"worker_niceness": opts.niceness}
+            if opts.local_cpus:
+                kwargs["num_cpus"] = opts.local_cpus
+        mark("driver: ray.init")
         try:
             ray.init(**kwargs)
         except (ConnectionError, ValueError, RuntimeError) as exc:
             raise ConfigError(_connect_error(opts.address, exc)) from exc
         self._started = True
+        mark("driver: ray connected")
         log.info("ray: %s CPUs in the cluster", ray.cluster_resources().get("CPU", 0))
         return self
 
     def close(self) -> None:
+        self._warming.clear()
+        self._shipped = None
         if self._started:
             self.ray.shutdown()
             self._started = False
 
     # --- tasks ---------------------------------------------------------------------------
 
+    def prepare(self, work: Work, *, tasks: int = 0) -> None:
+        """Connect now, and have a worker per task slot of the cluster (at most ``tasks``, 0: no
+        limit) import FLINT and build ``work``'s live objects while the driver builds its own:
+        the first tasks then find them built. A warm-up that fails or dies changes nothing (the
+        task that follows builds them itself, and fails or retries as it would have)."""
+        if not self.ray.is_initialized():
+            self.__enter__()
+        key, work_ref = self._ship(work)
+        slots = max(1, int(self.ray.cluster_resources().get("CPU", 0) // self.options.num_cpus))
+        for limit in (tasks, self.options.max_in_flight):
+            slots = min(slots, limit) if limit else slots
+        warm_up = self._remote(_warm_up, retries=0)
+        self._warming = [warm_up.remote(key, work_ref, self._threads()) for _ in range(slots)]
+        mark(f"driver: {slots} warm-up task(s) submitted")
+
     def map(
-        self, work: Work, tasks: Sequence[Task], *, desc: str, state: Any = None
+        self,
+        work: Work,
+        tasks: Sequence[Task],
+        *,
+        desc: str,
+        state: Any = None,
+        on_outcome: OnOutcome | None = None,
     ) -> dict[str, Outcome]:
         check_keys(tasks)
         if not tasks:
             return {}
         if not self.ray.is_initialized():
             self.__enter__()
-        remote = self._remote()
-        key = sha256(pickle.dumps(work)).hexdigest()[:16]
-        work_ref = self.ray.put(work)
+        remote = self._remote(_run_on_worker)
+        key, work_ref = self._ship(work)
         queue = list(tasks)
         pending: dict[Any, Task] = {}
         outcomes: dict[str, Outcome] = {}
@@ -131,10 +179,14 @@ class RayExecutor(Executor):
                 while queue and len(pending) < limit:
                     task = queue.pop(0)
                     pending[remote.remote(key, work_ref, task, self._threads())] = task
+                    mark(f"driver: submitted {desc} {task.key}")
                 done, _ = self.ray.wait(list(pending), num_returns=1, timeout=POLL_S)
                 for ref in done:
                     task = pending.pop(ref)
                     outcomes[task.key] = outcome = self._outcome(ref, task)
+                    mark(f"driver: gathered {desc} {task.key}")
+                    if on_outcome is not None:
+                        on_outcome(outcome)  # the cluster goes on with the tasks in flight
                     progress.finished(outcome.ok, self._running(len(pending)))
                 if not done:
                     progress.started(self._running(len(pending)))
@@ -144,16 +196,24 @@ class RayExecutor(Executor):
             progress.close()
         return outcomes
 
-    def _remote(self) -> Any:
+    def _ship(self, work: Work) -> tuple[str, Any]:
+        """``work``'s hash (what a worker keys its live objects by) and its reference in the
+        object store, put there once for every phase and warm-up that shares it."""
+        key = sha256(pickle.dumps(work)).hexdigest()[:16]
+        if self._shipped is None or self._shipped[0] != key:
+            self._shipped = (key, self.ray.put(work))
+        return self._shipped
+
+    def _remote(self, function: Any, retries: int | None = None) -> Any:
         opts = self.options
         resources: dict[str, Any] = {
             "num_cpus": opts.num_cpus,
-            "max_retries": opts.max_retries,
+            "max_retries": opts.max_retries if retries is None else retries,
             "retry_exceptions": False,
         }
         if opts.memory_mb:
             resources["memory"] = opts.memory_mb * 1024 * 1024
-        return self.ray.remote(_run_on_worker).options(**resources)
+        return self.ray.remote(function).options(**resources)
 
     def _threads(self) -> int:
         return max(1, int(self.options.num_cpus))
@@ -191,16 +251,38 @@ each would cost more than labelling a short log, so the latest phase's are kept 
 
 def _run_on_worker(key: str, work: Work, task: Task, threads: int) -> Outcome:
     """The remote function: one task on this worker's (cached) live objects."""
+    mark(f"worker: task {task.key} starts (arguments unpickled)")
+    setup = _live(key, work, task.key, threads)
+    if not setup.ok:
+        return setup
+    outcome = run_task(work, setup.value, task)
+    mark(f"worker: task {task.key} ends")
+    return outcome
+
+
+def _warm_up(key: str, work: Work, threads: int) -> bool:
+    """The warm-up of :meth:`RayExecutor.prepare`: this worker's live objects for ``work``,
+    built ahead of its first task (a remote function of its own name, so a worker busy
+    warming up is never taken for one running a task)."""
+    mark("worker: warm-up starts (arguments unpickled)")
+    return _live(key, work, "warm-up", threads).ok
+
+
+def _live(key: str, work: Work, name: str, threads: int) -> Outcome:
+    """This worker's live objects for ``work`` (built once, then kept), or why they could not
+    be built (bad input: the task named ``name`` fails with it)."""
     import torch
 
     torch.set_num_threads(threads)
     if key not in _WORKER_STATE:
+        mark(f"worker: niceness {os.nice(0)}")
         _WORKER_STATE.clear()
-        setup = run_task(_Setup(work), None, Task(task.key, None))
+        setup = run_task(_Setup(work), None, Task(name, None))
         if not setup.ok:
             return setup
         _WORKER_STATE[key] = setup.value
-    return run_task(work, _WORKER_STATE[key], task)
+        mark("worker: setup done")
+    return Outcome(name, _WORKER_STATE[key])
 
 
 @dataclass
