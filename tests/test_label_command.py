@@ -223,3 +223,33 @@ def test_labelling_a_run_in_chunks_gives_the_same_shards_byte_for_byte(
     monkeypatch.undo()
     assert _label(bag, resumed, "strategy=[traj]", "chunk_frames=7") == 0
     assert (resumed / shard).read_bytes() == (whole / shard).read_bytes()
+
+
+def _timeline(path: Path) -> list[str]:
+    """The events of a FLINT_TIMELINE file, in time order (flint/executor/timeline.py)."""
+    rows = [line.split(" ", 2) for line in path.read_text().splitlines()]
+    return [event.split(" [cpu")[0] for _, _, event in sorted(rows, key=lambda r: float(r[0]))]
+
+
+def test_the_fit_starts_once_the_training_runs_features_are_in(
+    make_bag, tmp_path, monkeypatch
+) -> None:
+    """The dataset-level fit (stego) waits for the training runs' features alone: their tasks
+    go first and the fit runs as soon as they are done, before the validation run's features
+    (on a cluster those are extracted while the driver fits)."""
+    pytest.importorskip("flint_stego", reason="flint-stego fits on the training runs")
+    bags = [make_bag(n_frames=30) for _ in range(3)]
+    timeline = tmp_path / "timeline"
+    monkeypatch.setenv("FLINT_TIMELINE", str(timeline))
+    out = tmp_path / "out"
+    opts = [f"source.{k}={v}" for k, v in bags[0].source_options().items() if k != "path"]
+    data = "data=[" + ",".join(str(b.path) for b in bags) + "]"
+    args = ["label", data, f"out={out}", *SMALL, *opts, "strategy=[traj,stego]"]
+    assert cli.main([*args, "strategy.stego.method=kmeans", "fit_frames=20"]) == 0
+    split = json.loads((out / "split.json").read_text())
+    assert len(split["train"]) == 2 and len(split["val"]) == 1
+    events = _timeline(timeline)
+    fit = events.index("driver: fit of stego done")
+    for run in split["train"]:
+        assert events.index(f"features {run}: first batch") < fit
+    assert events.index(f"features {split['val'][0]}: first batch") > fit

@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import time
 from collections import Counter, defaultdict
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -32,6 +33,8 @@ from flint.core.interfaces import Backbone, FrameSource, LabelStrategy
 from flint.core.registry import SELECTOR_KEY, Registry
 from flint.core.robot import RobotGeometry
 from flint.executor import Executor, Outcome, Task, Work, build_executor
+from flint.executor.base import OnOutcome
+from flint.executor.timeline import mark
 from flint.io.bag_reader import open_bag
 from flint.label.cache import FeatureCache, HoodOptions
 from flint.label.job import (
@@ -124,25 +127,32 @@ class LabelCommand(Command):
     options = LabelOptions
 
     def run(self, cfg: Any) -> int:
+        mark("driver: command starts")
         opts: LabelOptions = top_level_options(LabelOptions, cfg)
         apply_process_options(opts.log_level, opts.threads)
         if opts.data is None:
             raise ConfigError("flint label needs data=<folder of logs> (or data=[a.mcap,b.mcap])")
         strategies = build_strategies(self.registry, cfg)
+        mark("driver: strategies built")
         data = opts.data if isinstance(opts.data, str) else list(opts.data)
         runs = find_runs(data)
         out = Path(opts.out).expanduser()
         split = split_runs([r.name for r in runs], opts.val_fraction, opts.seed)
         executor = build_executor(cfg.get("executor"), progress=opts.progress)
         write_json_atomic(out / "split.json", {**split, "seed": opts.seed})
-        backbone = build_plugin(self.registry, "backbone", cfg.backbone)
-        cache = FeatureCache(_cache_dir(opts, out, backbone), backbone)
-        live = _Live(self.registry, cfg, opts, backbone, cache, strategies)
-        job = _Job(live, out, executor)
+        work = _RunWork.of(cfg, out, frame_progress=opts.progress and executor.in_process)
         with executor:
-            job.features(runs)
-            job.fit(strategies, [r for r in runs if r.name in split["train"] and r in job.ok])
+            # a cluster's workers start and build their backbone and strategies meanwhile
+            executor.prepare(work, tasks=len(runs))
+            mark("driver: executor ready")
+            backbone = build_plugin(self.registry, "backbone", cfg.backbone)
+            mark("driver: backbone built")
+            cache = FeatureCache(_cache_dir(opts, out, backbone), backbone)
+            live = _Live(self.registry, cfg, opts, backbone, cache, strategies)
+            job = _Job(live, out, executor, work)
+            job.features(runs, train=split["train"])  # and the fit, once the training runs' are in
             job.label(runs)
+        mark("driver: executor closed")
         summary = job.summary(runs, split)
         write_json_atomic(out / "summary.json", summary)
         _print_summary(summary)
@@ -153,6 +163,7 @@ class LabelCommand(Command):
             path = write_label_figure(job, run, opts.figure, out / "figures")
             print(f"label figure: {path}")
         print(f"summary: {out / 'summary.json'}")
+        mark("driver: done")
         return 1 if job.failed else 0
 
 
@@ -234,18 +245,29 @@ class _RunWork(Work):
     objects, so a worker builds them once per job."""
 
     cfg: dict[str, Any]
-    cache_root: str
     out: str
     frame_progress: bool
     """Per-run frame bars (only where the tasks run in the command's process)."""
 
+    @classmethod
+    def of(cls, cfg: Any, out: Path, *, frame_progress: bool) -> _RunWork:
+        """The job's work from its composed config (known before the driver builds anything,
+        so a cluster can start building it)."""
+        plain = OmegaConf.to_container(cfg, resolve=True)
+        assert isinstance(plain, dict)
+        plain.pop("executor", None)  # where tasks run changes nothing they make
+        return cls({str(k): v for k, v in plain.items()}, str(out), frame_progress)
+
     def setup(self) -> _Live:
         registry = Registry.load()
+        mark("setup: registry loaded")
         cfg = OmegaConf.create(self.cfg)
         opts: LabelOptions = top_level_options(LabelOptions, cfg)
         backbone = build_plugin(registry, "backbone", cfg.backbone)
-        cache = FeatureCache(self.cache_root, backbone)
+        mark("setup: backbone built")
+        cache = FeatureCache(_cache_dir(opts, Path(self.out), backbone), backbone)
         strategies = build_strategies(registry, cfg)
+        mark("setup: strategies built")
         return _Live(registry, cfg, opts, backbone, cache, strategies)
 
     def run(self, live: _Live, task: _FeatureTask | _LabelTask) -> Any:
@@ -307,8 +329,8 @@ class _LabelTask:
 class _Job:
     """The state of one ``flint label`` invocation across its phases."""
 
-    def __init__(self, live: _Live, out: Path, executor: Executor) -> None:
-        self.live, self.out, self.executor = live, out, executor
+    def __init__(self, live: _Live, out: Path, executor: Executor, work: _RunWork) -> None:
+        self.live, self.out, self.executor, self.work = live, out, executor, work
         self.opts = live.opts
         self.failed: dict[str, str] = {}
         self.ok: list[Run] = []
@@ -330,20 +352,13 @@ class _Job:
     def robot(self, source: FrameSource) -> RobotGeometry:
         return self.live.robot(source)
 
-    def _work(self) -> _RunWork:
-        cfg = OmegaConf.to_container(self.live.cfg, resolve=True)
-        assert isinstance(cfg, dict)
-        cfg.pop("executor", None)  # where tasks run changes nothing they make
-        return _RunWork(
-            cfg={str(k): v for k, v in cfg.items()},
-            cache_root=str(self.cache.root),
-            out=str(self.out),
-            frame_progress=self.opts.progress and self.executor.in_process,
+    def _run(
+        self, tasks: list[Task], desc: str, on_outcome: OnOutcome | None = None
+    ) -> dict[str, Outcome]:
+        outcomes = self.executor.map(
+            self.work, tasks, desc=desc, state=self.live, on_outcome=on_outcome
         )
-
-    def _run(self, work: _RunWork, tasks: list[Task], desc: str) -> dict[str, Outcome]:
-        outcomes = self.executor.map(work, tasks, desc=desc, state=self.live)
-        for task in tasks:
+        for task in tasks:  # in task order, whatever order they finished in
             error = outcomes[task.key].error
             if error is not None:
                 run, _, chunk = task.key.partition(CHUNK_MARK)
@@ -355,7 +370,10 @@ class _Job:
 
     # --- phase 1: features -----------------------------------------------------------------
 
-    def features(self, runs: list[Run]) -> None:
+    def features(self, runs: list[Run], train: list[str]) -> None:
+        """Every run's features, then the dataset-level fit of the strategies that need one,
+        started as soon as the training runs' features are in: their tasks go first, and on a
+        cluster the validation runs' features are extracted while the driver fits."""
         t0 = time.perf_counter()
         tasks: list[Task] = []
         for run in runs:
@@ -366,11 +384,34 @@ class _Job:
                 continue
             if not self.cache.has(run, fp):
                 tasks.append(Task(run.name, _FeatureTask(run, fp)))
-        self._run(self._work(), tasks, "features")
-        self.ok = [r for r in runs if r.name in self.run_fp and r.name not in self.failed]
-        self.seconds["features"] += time.perf_counter() - t0
+        tasks.sort(key=lambda t: t.key not in train)  # stable: the training runs first
+        waiting = {t.key for t in tasks if t.key in train}
+        lost: set[str] = set()
+        fit = _Once()
 
-    # --- phase 2: dataset-level fits -------------------------------------------------------
+        def fit_when_ready(outcome: Outcome) -> None:
+            waiting.discard(outcome.key)
+            if not outcome.ok:
+                lost.add(outcome.key)
+            if not waiting:
+                fit(lambda: self._fit_train(runs, train, lost))
+
+        self._run(tasks, "features", on_outcome=fit_when_ready)
+        self.ok = [r for r in runs if r.name in self.run_fp and r.name not in self.failed]
+        fit(lambda: self._fit_train(runs, train, lost))  # where no task was waited for
+        self.seconds["features"] += time.perf_counter() - t0 - fit.seconds
+        fit.raise_error()
+
+    def _fit_train(self, runs: list[Run], train: list[str], lost: set[str]) -> None:
+        usable = [
+            r
+            for r in runs
+            if r.name in train
+            and r.name in self.run_fp
+            and r.name not in self.failed
+            and r.name not in lost
+        ]
+        self.fit(self.strategies, usable)
 
     def fit(self, strategies: dict[str, LabelStrategy], train: list[Run]) -> None:
         for name, strategy in strategies.items():
@@ -397,6 +438,7 @@ class _Job:
             self.live.fitted[name] = fp  # tasks run here label with it as it is
             self.seconds[f"fit:{name}"] += time.perf_counter() - t0
             self.state_fp[name] = fp
+            mark(f"driver: fit of {name} done")
 
     def _fit_sample(self, train: list[Run]) -> torch.Tensor:
         """Up to fit_frames feature grids, spread evenly over the training runs (float32)."""
@@ -447,7 +489,7 @@ class _Job:
                 )
                 if left:
                     tasks.append(Task(key, _LabelTask(run, fps, left, fitted, chunk)))
-        for outcome in self._run(self._work(), tasks, "labels").values():
+        for outcome in self._run(tasks, "labels").values():
             for name, seconds in (outcome.value or {}).items():
                 self.seconds[f"label:{name}"] += seconds
         for run, fps, todo, chunks in joins:
@@ -500,6 +542,33 @@ class _Job:
             "cache": str(self.cache.root.resolve()),
             "seconds": {k: round(v, 3) for k, v in sorted(self.seconds.items())},
         }
+
+
+class _Once:
+    """Runs a function once (the fit, from whichever point first finds its inputs ready),
+    timing it; an error it raises is kept for :meth:`raise_error`, so a fit that fails while
+    other tasks are in flight lets them finish first, as they did before the fit moved."""
+
+    def __init__(self) -> None:
+        self.done = False
+        self.seconds = 0.0
+        self.error: Exception | None = None
+
+    def __call__(self, function: Callable[[], None]) -> None:
+        if self.done:
+            return
+        self.done = True
+        t0 = time.perf_counter()
+        try:
+            function()
+        except Exception as exc:  # raised again once the phase is over
+            self.error = exc
+        finally:
+            self.seconds = time.perf_counter() - t0
+
+    def raise_error(self) -> None:
+        if self.error is not None:
+            raise self.error
 
 
 def _config_json(strategy: LabelStrategy) -> Any:
