@@ -40,6 +40,9 @@ mark("flint.executor.ray imported")
 INSTALL = "pip install 'flint[ray]'"
 POLL_S = 0.5
 """How often the progress line is refreshed while tasks run."""
+IDLE_POLL_S = 5.0
+"""How long the driver waits for a task to end when it shows no progress line (polling and
+asking the cluster for its resources twice a second cost the driver about 0.5 % of a core)."""
 
 
 @dataclass
@@ -180,7 +183,8 @@ class RayExecutor(Executor):
                     task = queue.pop(0)
                     pending[remote.remote(key, work_ref, task, self._threads())] = task
                     mark(f"driver: submitted {desc} {task.key}")
-                done, _ = self.ray.wait(list(pending), num_returns=1, timeout=POLL_S)
+                timeout = POLL_S if self.progress else IDLE_POLL_S
+                done, _ = self.ray.wait(list(pending), num_returns=1, timeout=timeout)
                 for ref in done:
                     task = pending.pop(ref)
                     outcomes[task.key] = outcome = self._outcome(ref, task)
@@ -233,7 +237,10 @@ class RayExecutor(Executor):
         return outcome
 
     def _running(self, in_flight: int) -> int:
-        """Tasks holding CPUs on the cluster now (at most those in flight)."""
+        """Tasks holding CPUs on the cluster now (at most those in flight; asked of the
+        cluster only for a progress line that shows it)."""
+        if not self.progress:
+            return in_flight
         try:
             total = self.ray.cluster_resources().get("CPU", 0.0)
             free = self.ray.available_resources().get("CPU", 0.0)
