@@ -1,0 +1,60 @@
+"""Headless drives of the demonstrator (no rendering), one JSON line each: safety and progress.
+
+    .venv/bin/python scripts/sim_sweep.py arid:1 arid:2 forest:1 meadow:4 [--duration 600]
+
+Per drive: non-traversable contacts (``violations``), obstacle contacts (``collisions``), the
+distance driven, the longest stretch standing still, the detours driven, the wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+from flint_sim.config import load_biome
+from flint_sim.simulation import OdomSample, Simulation
+
+
+def drive(biome: str, seed: int, duration: float) -> dict[str, object]:
+    start = time.time()
+    with Simulation(load_biome(biome), seed) as sim:
+        dist, prev, still_since, longest = 0.0, None, None, 0.0
+        for sample in sim.run(duration, render=False):
+            if not isinstance(sample, OdomSample):
+                continue
+            xy = sample.T_odom_base[:2, 3].copy()
+            if prev is not None:
+                dist += float(np.linalg.norm(xy - prev))
+            prev = xy
+            if abs(sample.linear[0]) < 0.05:
+                still_since = sim.time_s if still_since is None else still_since
+                longest = max(longest, sim.time_s - still_since)
+            else:
+                still_since = None
+        return {
+            "biome": biome,
+            "seed": seed,
+            "duration_s": duration,
+            "violations": sim.violations,
+            "collisions": sim.collisions,
+            "distance_m": round(dist, 1),
+            "longest_still_s": round(longest, 1),
+            "detours": sim.driver.detours,
+            "wall_s": round(time.time() - start, 1),
+        }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("drives", nargs="+", help="biome:seed")
+    parser.add_argument("--duration", type=float, default=600.0)
+    args = parser.parse_args()
+    for spec in args.drives:
+        biome, seed = spec.split(":")
+        print(json.dumps(drive(biome, int(seed), args.duration)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
