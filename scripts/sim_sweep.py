@@ -1,6 +1,7 @@
 """Headless drives of the demonstrator (no rendering), one JSON line each: safety and progress.
 
     .venv/bin/python scripts/sim_sweep.py arid:1 arid:2 forest:1 meadow:4 [--duration 600]
+        [--detours-per-minute 3]
 
 Per drive: non-traversable contacts (``violations``), obstacle contacts (``collisions``), the
 distance driven, the longest stretch standing still, the detours driven, the wall time.
@@ -13,13 +14,13 @@ import json
 import time
 
 import numpy as np
-from flint_sim.config import load_biome
+from flint_sim.config import DriverConfig, load_biome
 from flint_sim.simulation import OdomSample, Simulation
 
 
-def drive(biome: str, seed: int, duration: float) -> dict[str, object]:
+def drive(biome: str, seed: int, duration: float, driver: DriverConfig) -> dict[str, object]:
     start = time.time()
-    with Simulation(load_biome(biome), seed) as sim:
+    with Simulation(load_biome(biome), seed, driver=driver) as sim:
         dist, prev, still_since, longest = 0.0, None, None, 0.0
         for sample in sim.run(duration, render=False):
             if not isinstance(sample, OdomSample):
@@ -50,10 +51,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("drives", nargs="+", help="biome:seed")
     parser.add_argument("--duration", type=float, default=600.0)
+    parser.add_argument(
+        "--detours-per-minute", type=float, default=None, help="the driver's (default: its own)"
+    )
     args = parser.parse_args()
+    driver = DriverConfig()
+    if args.detours_per_minute is not None:
+        driver.detours_per_minute = args.detours_per_minute
     for spec in args.drives:
         biome, seed = spec.split(":")
-        print(json.dumps(drive(biome, int(seed), args.duration)), flush=True)
+        print(json.dumps(drive(biome, int(seed), args.duration, driver)), flush=True)
 
 
 if __name__ == "__main__":

@@ -16,21 +16,10 @@ import sys
 import time
 from collections import defaultdict
 
+from flint.core.timing import process_age_s
+
 ENV = "FLINT_TIMELINE"
 _seen_pid: list[int] = []
-
-
-def _process_start() -> float | None:
-    """When this process started (unix seconds, to the kernel's clock tick), from /proc (None
-    where there is none)."""
-    try:
-        with open(f"/proc/{os.getpid()}/stat") as f:
-            ticks = int(f.read().rsplit(")", 1)[1].split()[19])
-        with open("/proc/uptime") as f:
-            uptime = float(f.read().split()[0])
-    except (OSError, ValueError, IndexError):
-        return None
-    return time.time() - uptime + ticks / os.sysconf("SC_CLK_TCK")
 
 
 def mark(event: str) -> None:
@@ -43,9 +32,9 @@ def mark(event: str) -> None:
     lines = []
     if _seen_pid != [pid]:  # the first mark of this process (or of a forked child)
         _seen_pid[:] = [pid]
-        start = _process_start()
-        if start is not None:
-            lines.append(f"{start:.3f} {pid} process start\n")
+        age = process_age_s()
+        if age is not None:
+            lines.append(f"{now - age:.3f} {pid} process start\n")
     lines.append(f"{now:.3f} {pid} {event} [cpu {time.process_time():.2f} s]\n")
     fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
