@@ -171,6 +171,40 @@ REFERENCE_GFLOPS = 150.0
 """One core's fp32 1024x1024 matmul rate (``flint.bench.measure.matmul_gflops``) on the machine
 the fit target is set for: the 2-core Intel Xeon with AVX-512 and AMX FLINT is developed on,
 where the fit takes 45-52 s (147-153 GFLOP/s measured there)."""
+QUIET_CORES = 0.3
+"""A label round is timed on a quiet machine where other processes took at most this many
+cores' worth of CPU (or a VM's steal) while it ran."""
+
+
+def _busy_s() -> float:
+    """CPU seconds the whole machine has spent busy (every process, and a VM's steal)."""
+    with open("/proc/stat") as stat:
+        user, nice, system, _idle, _iowait, irq, softirq, steal = map(
+            int, stat.readline().split()[1:9]
+        )
+    return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
+
+
+def _label_rounds(
+    strategy: StegoStrategy, scene: Scene, rounds: int = 5
+) -> list[tuple[float, float]]:
+    """(best label wall time, other processes' cores) for rounds of 200 labels on two threads,
+    until one was quiet (:data:`QUIET_CORES`)."""
+    out = []
+    with torch_threads(2):
+        for _ in range(rounds):
+            busy, own, t0 = _busy_s(), time.process_time(), time.perf_counter()
+            best = np.inf
+            for sample in scene.samples[:200]:
+                start = time.perf_counter()
+                strategy.label(sample)
+                best = min(best, time.perf_counter() - start)
+            wall = time.perf_counter() - t0
+            others = max(0.0, (_busy_s() - busy) - (time.process_time() - own)) / wall
+            out.append((best, others))
+            if others <= QUIET_CORES:
+                break
+    return out
 
 
 @pytest.mark.slow
@@ -178,8 +212,9 @@ def test_fit_and_label_time_at_full_size(
     scene_maker: Callable[..., Scene], capsys: pytest.CaptureFixture[str]
 ) -> None:
     """N = 500 frames of D = 472 (EfficientNet-Lite0) features on 32x32 patches: fit within
-    60 s on the 2-core machine the target was set on, a label within 2 ms (both scaled by how
-    much slower one core is here; neither judged on an overloaded machine).
+    60 s on the 2-core machine the target was set on, a label within 2 ms on its two cores
+    (timed where no other process held a core meanwhile, measured from ``/proc/stat``); both
+    scaled by how much slower one core is here.
 
     The fit runs on one torch thread (bit-for-bit repeatable), so its time is set by one core's
     speed: it is judged where one core multiplies fp32 matrices at 80 % of the reference
@@ -191,25 +226,16 @@ def test_fit_and_label_time_at_full_size(
         start, cpu = time.perf_counter(), time.process_time()
         strategy.fit(scene.fit_sample)
         wall, cpu = time.perf_counter() - start, time.process_time() - cpu
-        label_s = []
-        for sample in scene.samples[:200]:
-            start = time.perf_counter()
-            strategy.label(sample)
-            label_s.append(time.perf_counter() - start)
+    rounds = _label_rounds(strategy, scene)
     load = os.getloadavg()[0]
     with capsys.disabled():
         print(
-            f"\nstego fit, N=500 D=472 32x32, fit on 1 torch thread (label on 2): {wall:.1f} s "
-            f"wall, {cpu:.1f} s CPU (load {load:.1f}); label: best {min(label_s) * 1e3:.2f} ms, "
-            f"median {np.median(label_s) * 1e3:.2f} ms"
+            f"\nstego fit, N=500 D=472 32x32, fit on 1 torch thread: {wall:.1f} s wall, "
+            f"{cpu:.1f} s CPU (load {load:.1f}); label on 2 threads, best of 200 (other "
+            "processes' cores): " + ", ".join(f"{b * 1e3:.2f} ms ({o:.2f})" for b, o in rounds)
         )
     shares = label_shares(strategy, scene)
     assert shares["road pos"] >= 0.8 and shares["sky neg"] >= 0.9, shares
-    if load > (os.cpu_count() or 1):
-        pytest.skip(
-            f"fit {wall:.1f} s, label {min(label_s) * 1e3:.2f} ms on an overloaded machine "
-            f"(load {load:.1f}): times not judged"
-        )
     with torch_threads(1):
         rate = matmul_gflops(1024, repeats=5)
     slower = max(1.0, REFERENCE_GFLOPS / rate)
@@ -219,7 +245,17 @@ def test_fit_and_label_time_at_full_size(
             f"one core's fp32 matmul: {rate:.0f} GFLOP/s (reference {REFERENCE_GFLOPS:.0f}): "
             f"fit budget {budget:.0f} s, label budget {2.0 * slower:.1f} ms"
         )
-    assert min(label_s) <= 2e-3 * slower
+    quiet = [best for best, others in rounds if others <= QUIET_CORES]
+    if quiet:
+        assert min(quiet) <= 2e-3 * slower
+    else:
+        with capsys.disabled():
+            print(
+                "label time not judged: other processes held "
+                f"{min(o for _, o in rounds):.2f} cores at best in every round"
+            )
+    if load > (os.cpu_count() or 1):
+        pytest.skip(f"fit {wall:.1f} s on an overloaded machine (load {load:.1f}): not judged")
     if rate < 0.8 * REFERENCE_GFLOPS:
         pytest.skip(
             f"fit took {wall:.1f} s; one core here multiplies at {rate:.0f} GFLOP/s, under 80 % of "
