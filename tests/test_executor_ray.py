@@ -454,3 +454,26 @@ def test_arena_runs_on_the_cluster_give_the_local_metrics(cluster: Cluster, tmp_
     for run in sorted((tmp_path / "local" / "runs").glob("*.safetensors")):
         mine = read_tensors(tmp_path / "ray" / "runs" / run.name)[0]["track"]
         assert torch.equal(mine, read_tensors(run)[0]["track"])
+
+
+def _eval_metrics(out: Path) -> dict[str, Any]:
+    """eval.json less what measures the process rather than the heads (its memory)."""
+    report = json.loads((out / "eval.json").read_text())
+    report["driven_cost"].pop("peak_rss_mb")
+    return report
+
+
+def test_driven_cost_on_the_cluster_gives_the_local_metrics(
+    cluster: Cluster, logs: Path, local: Path, tmp_path: Path
+) -> None:
+    """One task per log; the cluster's eval.json equals the local one to the last digit."""
+    head = tmp_path / "traj.safetensors"
+    train = ["train", "strategy=traj", f"labels={local}", f"out={head}", "train.epochs=2"]
+    assert cli.main([*train, *LABEL[3:]]) == 0
+    runs = ",".join(str(logs / name) for name in GOOD)
+    args = ["eval", "driven-cost", f"heads=[{head}]", f"data=[{runs}]", "every=2", *LABEL[2:]]
+    assert cli.main([*args, f"out={tmp_path / 'local'}"]) == 0
+    assert cli.main([*args, f"out={tmp_path / 'ray'}", *_on(cluster)]) == 0
+    mine, theirs = _eval_metrics(tmp_path / "ray"), _eval_metrics(tmp_path / "local")
+    assert mine == theirs
+    assert set(mine["driven_cost"]["heads"]) >= {"traj", "random"}

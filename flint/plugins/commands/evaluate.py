@@ -68,8 +68,6 @@ class ZeroShotCommand(Command):
         if not opts.data:
             raise ConfigError("flint eval zero-shot needs data=<RELLIS-3D folder>")
         collapse_luts(opts.collapse)  # a bad collapse is refused before any work
-        backbone = build_plugin(self.registry, "backbone", cfg.backbone)
-        heads = load_heads(list(opts.heads), backbone)
         dataset = Rellis3D(opts.data, split=opts.split or None)
         total = min(len(dataset), opts.max_frames) if opts.max_frames else len(dataset)
         executor = build_executor(cfg.get("executor"), progress=opts.progress)
@@ -77,6 +75,10 @@ class ZeroShotCommand(Command):
         tasks = [Task(f"{seq}[{a}:{b}]", (a, b)) for seq, a, b in sequence_spans(dataset, total)]
         t0 = time.perf_counter()
         with executor:
+            # a cluster's workers build their backbone and heads while this process builds its own
+            executor.prepare(work, tasks=len(tasks))
+            backbone = build_plugin(self.registry, "backbone", cfg.backbone)
+            heads = load_heads(list(opts.heads), backbone)
             live = EvalLive(self.registry, cfg, opts, backbone, heads)
             outcomes = executor.map(work, tasks, desc="zero-shot", state=live)
         seconds = time.perf_counter() - t0
@@ -178,14 +180,15 @@ class DrivenCostCommand(Command):
         unknown = set(opts.baselines) - {"random", "ground_truth"}
         if unknown:
             raise ConfigError(f"baselines: unknown {sorted(unknown)} (random, ground_truth)")
-        backbone = build_plugin(self.registry, "backbone", cfg.backbone)
-        heads = load_heads(list(opts.heads), backbone)
         runs = find_runs(opts.data if isinstance(opts.data, str) else list(opts.data))
         executor = build_executor(cfg.get("executor"), progress=opts.progress)
         work = DrivenCostWork(
             plain_config(cfg), frame_progress=opts.progress and executor.in_process
         )
         with executor:
+            executor.prepare(work, tasks=len(runs))  # as in zero-shot
+            backbone = build_plugin(self.registry, "backbone", cfg.backbone)
+            heads = load_heads(list(opts.heads), backbone)
             live = EvalLive(self.registry, cfg, opts, backbone, heads)
             outcomes = executor.map(
                 work, [Task(r.name, r) for r in runs], desc="driven-cost", state=live

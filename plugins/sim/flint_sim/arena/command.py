@@ -106,21 +106,23 @@ class ArenaCommand(Command):
         out = check_writable(opts.out, "out")
         apply_process_options(opts.log_level, opts.threads)
         executor = build_executor(cfg.get("executor"), progress=opts.progress)
-        live = build_live(self.registry, cfg, ArenaOptions)
-        seeds = [int(s) for s in opts.seeds] or [opts.seed]
-        for seed in seeds:  # every seed hosts the route, before anything drives
-            prepare_world(live.setup(seed))[0].close()
         work = ArenaWork(plain_config(cfg), str(out), ArenaOptions, opts.progress)
         work.bars = opts.progress and executor.in_process
-        keys = {f"{n}/seed{s}": (n, s) for s in seeds for n in live.names}
-        todo = [
-            Task(k, a)
-            for k, a in keys.items()
-            if not run_done(run_path(out, *a), work.fingerprint(live, *a))
-        ]
-        if len(todo) < len(keys):
-            print(f"arena: {len(keys) - len(todo)} of {len(keys)} runs already done in {out}")
+        seeds = [int(s) for s in opts.seeds] or [opts.seed]
         with executor:
+            # a cluster's workers build their perception while this process builds its own
+            executor.prepare(work)
+            live = build_live(self.registry, cfg, ArenaOptions)
+            for seed in seeds:  # every seed hosts the route, before anything drives
+                prepare_world(live.setup(seed))[0].close()
+            keys = {f"{n}/seed{s}": (n, s) for s in seeds for n in live.names}
+            todo = [
+                Task(k, a)
+                for k, a in keys.items()
+                if not run_done(run_path(out, *a), work.fingerprint(live, *a))
+            ]
+            if len(todo) < len(keys):
+                print(f"arena: {len(keys) - len(todo)} of {len(keys)} runs already done in {out}")
             outcomes = executor.map(work, todo, desc="arena", state=live)
         failed = {k: o.error for k, o in outcomes.items() if not o.ok}
         loaded = {k: load_run(run_path(out, *a)) for k, a in keys.items() if k not in failed}
