@@ -4,7 +4,10 @@
         [--detours-per-minute 3]
 
 Per drive: non-traversable contacts (``violations``), obstacle contacts (``collisions``), the
-distance driven, the longest stretch standing still, the detours driven, the wall time.
+distance driven and its share over ground other than the trail's material (under the base
+link: a rough stand-in for the audit's off-trail share of the 2 s corridor), the longest
+stretch standing still, the detours driven, the manoeuvres out of a place where the guard made
+the robot stand (``recoveries``), the wall time.
 """
 
 from __future__ import annotations
@@ -21,13 +24,16 @@ from flint_sim.simulation import OdomSample, Simulation
 def drive(biome: str, seed: int, duration: float, driver: DriverConfig) -> dict[str, object]:
     start = time.time()
     with Simulation(load_biome(biome), seed, driver=driver) as sim:
-        dist, prev, still_since, longest = 0.0, None, None, 0.0
+        trail = set(sim.layout.trail.material.tolist())
+        dist, off, prev, still_since, longest = 0.0, 0.0, None, None, 0.0
         for sample in sim.run(duration, render=False):
             if not isinstance(sample, OdomSample):
                 continue
             xy = sample.T_odom_base[:2, 3].copy()
             if prev is not None:
-                dist += float(np.linalg.norm(xy - prev))
+                step = float(np.linalg.norm(xy - prev))
+                dist += step
+                off += step * (int(sim.layout.material_at(xy)) not in trail)
             prev = xy
             if abs(sample.linear[0]) < 0.05:
                 still_since = sim.time_s if still_since is None else still_since
@@ -41,8 +47,10 @@ def drive(biome: str, seed: int, duration: float, driver: DriverConfig) -> dict[
             "violations": sim.violations,
             "collisions": sim.collisions,
             "distance_m": round(dist, 1),
+            "off_trail_share": round(off / max(dist, 1e-9), 3),
             "longest_still_s": round(longest, 1),
             "detours": sim.driver.detours,
+            "recoveries": sim.driver.recoveries,
             "wall_s": round(time.time() - start, 1),
         }
 

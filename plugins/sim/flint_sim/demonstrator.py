@@ -11,6 +11,9 @@ command a short rollout of the footprint is checked against the material map; on
 driver falls back to the centre line, on a detour it heads back to the trail. Last, a footprint
 guard replaces any command that would bring the footprint, with a margin, onto non-traversable
 ground or an obstacle; a robot it has held moves only in ways that bring it no closer to them.
+A robot the guard has made stand (at the mouth of a narrow gap between hazards, at an angle,
+say) gets a manoeuvre out (:mod:`flint_sim.recovery`): backing up, turning on the spot and
+driving on to a pose on the trail ahead, aligned with it and clear by the guard's margin.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from flint_sim.config import DriverConfig
 from flint_sim.detour import DetourPlanner
 from flint_sim.noise import draw
 from flint_sim.ontology import TRAVERSABLE, lut
+from flint_sim.recovery import Move, Recovery
 from flint_sim.robot import FOOTPRINT_M
 from flint_sim.terrain import TRAIL_SPACING_M, Layout
 
@@ -36,6 +40,10 @@ HALF_DIAGONAL_M = 0.5 * float(np.hypot(*FOOTPRINT_M))
 """Half the chassis diagonal: how far a corner reaches from the base when it turns."""
 REJOIN_AHEAD_M = (4.0, 8.0, 12.0, 2.0, 16.0)
 """Trail points (metres ahead of the nearest) tried in turn as the goal of a way back."""
+REJOIN_BEHIND_M = (-8.0, -12.0)
+"""...and behind, once the driver has stood ``STANDING_TICKS`` off the trail with no way ahead
+(hazards lining the trail there: a 600 s meadow drive, seed 1, stood 108 s 6 m off the trail
+with every goal ahead out of reach)."""
 MAX_DEVIATION_M = 0.35
 """Furthest the driver lets itself drift from a detour path before planning anew."""
 GUARD_S = 0.8
@@ -79,6 +87,31 @@ ROOM_AHEAD_M = 3.0
 """The driver keeps the lateral room of this much trail ahead (hazards at the edge)."""
 ROOM_STEP_M = 0.05
 """Step along a trail point's normal when measuring that room."""
+RECOVERY_FLOOR_M = 0.04
+"""A manoeuvre out of a place where the guard made the robot stand (:mod:`flint_sim.recovery`)
+keeps the footprint this far from bad ground and obstacles at least (a robot closer already:
+a centimetre less than it is, so that it may still back out)."""
+RECOVERY_SLACK_M = 0.03
+"""...and gives up at most this much of the clearance the robot has (up to the guard's margin)."""
+RECOVERY_GOAL_M = (0.75, 5.0)
+"""A manoeuvre ends on the trail (or the detour) this far ahead, aligned with it and
+``GUARD_MARGIN_M`` + ``RECOVERY_GOAL_SPARE_M`` clear."""
+RECOVERY_GOAL_SPARE_M = 0.04
+RECOVERY_RETRY_S = 2.0
+"""After no manoeuvre was found, the driver looks again this much later."""
+RECOVERY_DETOUR_TICKS = 30
+"""On a detour the guard's robot stands this many ticks before a manoeuvre (meanwhile the
+driver gives the detour up and plans its way back, which mostly frees it); on the trail
+``STANDING_TICKS``."""
+RECOVERY_MPS = 0.4
+"""Fastest a manoeuvre drives or backs up (it slows down towards each stretch's end)."""
+RECOVERY_TURN = 0.4
+"""Fastest (rad/s) a manoeuvre turns on the spot."""
+RECOVERY_DRIFT_M = 0.015
+"""A manoeuvre whose robot comes this much closer to bad ground than planned is given up (and
+planned anew from there)."""
+RECOVERY_TIMEOUT_S = 60.0
+"""A manoeuvre not done by then is given up."""
 _TRAVERSABLE = lut("traversable") == TRAVERSABLE
 
 
@@ -197,6 +230,14 @@ class Demonstrator:
         self.hemmed = False
         """The guard has held the robot (``STANDING_TICKS`` standing) and it has not moved on
         ``GUARD_MARGIN_M`` clear since: moves must keep their clearance (:meth:`_held`)."""
+        self.recovery: Recovery | None = None
+        self.manoeuvre: list[Move] | None = None
+        """The recovery manoeuvre being driven (its stretches left), None otherwise."""
+        self.manoeuvre_floor = 0.0
+        self.manoeuvre_until = 0.0
+        self.next_recovery = 0.0
+        self.recoveries = 0
+        """Manoeuvres planned out of a place where the guard made the robot stand."""
         self.index: int | None = None
         self.offset = 0.0
         self.steer_noise = 0.0
@@ -266,7 +307,8 @@ class Demonstrator:
         pursuit would cut across anything)."""
         self.rejoins += 1
         self.path_index = 0
-        goals = [self._free_trail_point(i + round(m / TRAIL_SPACING_M)) for m in REJOIN_AHEAD_M]
+        metres = REJOIN_AHEAD_M + (REJOIN_BEHIND_M if self.held >= STANDING_TICKS else ())
+        goals = [self._free_trail_point(i + round(m / TRAIL_SPACING_M)) for m in metres]
         for planner in (self.planner, self.rescue):
             for goal in dict.fromkeys(g for g in goals if g is not None):
                 self.path = planner.plan([xy, self.trail.points[goal]])
@@ -372,6 +414,14 @@ class Demonstrator:
         xy, yaw = T_world_base[:2, 3], _yaw(T_world_base)
         i = self.trail.nearest(xy, self.index, window=80 if self.path is None else 400)
         self.index = i
+        # on a detour the driver first gives it up and plans a way back; a manoeuvre after that
+        patience = STANDING_TICKS if self.path is None else RECOVERY_DETOUR_TICKS
+        stuck = self.manoeuvre is None and self.standing >= patience
+        if stuck and self.t >= self.next_recovery:
+            self._plan_recovery(xy, yaw, i)
+        if self.manoeuvre is not None:
+            self.t += self.dt
+            return self._manoeuvre_step(xy, yaw)
         self._update_noise(i)
         target = self._target_speed(i)
         if self.path is not None:  # off the trail: slower, its bends are not the trail's
@@ -385,6 +435,84 @@ class Demonstrator:
         if self.v < 0.05:
             return Command(0.0, 0.0)
         return self._guarded(xy, yaw, Command(self.v, omega))
+
+    def _plan_recovery(self, xy: np.ndarray, yaw: float, i: int) -> None:
+        """A manoeuvre (:class:`flint_sim.recovery.Recovery`) from here to the detour's path or
+        the trail ahead, aligned with it and clear by more than the guard's margin, through
+        poses no closer to bad ground than now (less ``RECOVERY_SLACK_M``, never under
+        ``RECOVERY_FLOOR_M``); none found: the guard goes on holding, and it looks again
+        ``RECOVERY_RETRY_S`` later."""
+        self.next_recovery = self.t + RECOVERY_RETRY_S
+        if self.recovery is None:
+            if self._clearance is None:
+                self._clearance = clearance_map(self.layout)
+            self.recovery = Recovery(
+                self._clearance,
+                self.layout.texel_m,
+                self.layout.size_m,
+                self.obstacle_xy,
+                self.obstacle_radius,
+            )
+        lo, hi = (round(m / TRAIL_SPACING_M) for m in RECOVERY_GOAL_M)
+        if self.path is not None:
+            k = np.arange(self.path_index + lo, min(self.path_index + hi, len(self.path) - 1))
+            goals = self.path[k] if len(k) else self.path[-1:]
+            d = self.path[np.minimum(k + 1, len(self.path) - 1)] - self.path[np.maximum(k - 1, 0)]
+            goal_yaws = np.arctan2(d[:, 1], d[:, 0]) if len(k) else np.array([yaw])
+        else:
+            k = (i + np.arange(lo, hi)) % len(self.trail.points)
+            goals = self.trail.points[k]
+            tangent = self.trail.tangent(k)
+            goal_yaws = np.arctan2(tangent[:, 1], tangent[:, 0])
+        now = float(self.clearance(xy[None, :], np.array([yaw]))[0].min())
+        found = self.recovery.plan(
+            xy,
+            yaw,
+            goals,
+            goal_yaws,
+            keep=min(now, GUARD_MARGIN_M),
+            slack=RECOVERY_SLACK_M,
+            min_floor=RECOVERY_FLOOR_M,
+            goal_clearance=GUARD_MARGIN_M + RECOVERY_GOAL_SPARE_M,
+        )
+        if found and found[0]:
+            self.manoeuvre, self.manoeuvre_floor = found
+            self.manoeuvre_until = self.t + RECOVERY_TIMEOUT_S
+            self.recoveries += 1
+
+    def _manoeuvre_step(self, xy: np.ndarray, yaw: float) -> Command:
+        """The next command of the manoeuvre: turn on the spot to a stretch's heading, or drive
+        (back) to its end holding the heading, at ``RECOVERY_MPS`` at most. Given up (and the robot
+        stands) where the footprint comes closer to bad ground than the manoeuvre's floor
+        allows, or when it takes longer than ``RECOVERY_TIMEOUT_S``; done, the driver goes on
+        from where the manoeuvre left it."""
+        assert self.manoeuvre is not None
+        now = float(self.clearance(xy[None, :], np.array([yaw]))[0].min())
+        if now < self.manoeuvre_floor - RECOVERY_DRIFT_M or self.t > self.manoeuvre_until:
+            self.manoeuvre = None  # off what was planned: stand, and plan again soon
+            self.next_recovery = self.t + 0.5
+            self.v = 0.0
+            return Command(0.0, 0.0)
+        while self.manoeuvre:
+            move = self.manoeuvre[0]
+            error = float(np.angle(np.exp(1j * (move.yaw - yaw))))
+            if move.kind == "turn":
+                if abs(error) > np.radians(2.0):
+                    omega = float(np.clip(2.0 * error, -RECOVERY_TURN, RECOVERY_TURN))
+                    return Command(0.0, float(np.copysign(max(abs(omega), 0.2), omega)))
+            else:
+                sign = 1.0 if move.kind == "forward" else -1.0
+                ahead = sign * float(
+                    (np.array([move.x, move.y]) - xy) @ [np.cos(move.yaw), np.sin(move.yaw)]
+                )
+                if ahead > 0.02:
+                    v = sign * float(np.clip(ahead, 0.1, RECOVERY_MPS))
+                    return Command(v, float(np.clip(2.0 * error, -0.3, 0.3)))
+            self.manoeuvre.pop(0)
+        # done: the guard starts afresh from here
+        self.manoeuvre = None
+        self.standing, self.hemmed, self.v, self.offset = 0, False, 0.0, 0.0
+        return Command(0.0, 0.0)
 
     def _guarded(self, xy: np.ndarray, yaw: float, cmd: Command) -> Command:
         """The last line of the guarantee: the first of the command, a slower one, a turn on

@@ -11,11 +11,13 @@ from flint_sim.config import DriverConfig
 from flint_sim.demonstrator import (
     GUARD_MARGIN_M,
     GUARD_S,
+    RECOVERY_FLOOR_M,
     STANDING_TICKS,
     Command,
     Demonstrator,
     footprint_points,
     on_traversable,
+    rollout,
 )
 from flint_sim.ontology import C
 from flint_sim.robot import FOOTPRINT_M
@@ -56,7 +58,7 @@ def test_detours_leave_the_trail_over_several_traversable_materials(world) -> No
     """Off-trail driving like a person collecting data: verge, grass, litter, gravel, never a
     hazard, back onto the trail afterwards."""
     with Simulation(world, 1, driver=DriverConfig(detours_per_minute=4.0)) as sim:
-        odom = [s for s in sim.run(150.0, render=False) if isinstance(s, OdomSample)]
+        odom = [s for s in sim.run(200.0, render=False) if isinstance(s, OdomSample)]
         assert sim.violations == 0 and sim.collisions == 0
         assert sim.driver.detours >= 2
         layout = sim.layout
@@ -66,7 +68,10 @@ def test_detours_leave_the_trail_over_several_traversable_materials(world) -> No
     assert off.mean() > 0.1, f"only {off.mean():.0%} of wheel contacts off the trail"
     materials = set(layout.material[iy, ix][off].tolist())
     assert len(materials) >= 2, [by_name_of(m) for m in materials]
-    assert off[-200:].mean() < 1.0, "it comes back to the trail"
+    back = ~off[int(np.argmax(off)) :]  # from the first wheel off the trail on
+    edges = np.flatnonzero(np.diff(np.r_[0, back.astype(np.int8), 0]))
+    longest = (edges[1::2] - edges[::2]).max(initial=0)  # samples: 4 wheels at 50 Hz
+    assert longest >= 4 * 50 * 2, "it comes back to the trail (for 2 s at least) after a detour"
 
 
 def by_name_of(cls: int) -> str:
@@ -273,3 +278,83 @@ def test_the_guard_sees_a_strip_of_mud_narrower_than_its_old_samples() -> None:
         assert on_traversable(layout, np.concatenate(swept)), (
             f"({v}, 0) became ({out.v}, {out.omega}): the footprint runs into the strip"
         )
+
+
+_GAP_X = (1.0, 3.0)
+_GAP_HALF_M = 0.72
+"""A 1.44 m gap between two mud banks, on a straight trail along +x (the arid 6 pocket)."""
+
+
+def _gap_layout() -> Layout:
+    """A 16 m world of dirt trail at 2 cm texels, a straight trail along y = 0 (3 m wide),
+    mud on both sides of it for ``_GAP_X`` leaving a ``2 * _GAP_HALF_M`` gap."""
+    size, px = 16.0, 800
+    centres = (np.arange(px) + 0.5) * (size / px) - size / 2
+    gx, gy = np.meshgrid(centres, centres)
+    material = np.full((px, px), C.DIRT_TRAIL, np.uint8)
+    banks = (gx > _GAP_X[0]) & (gx < _GAP_X[1]) & (np.abs(gy) > _GAP_HALF_M) & (np.abs(gy) < 3)
+    material[banks] = C.MUD
+    x = np.arange(-7.0, 7.0, 0.25)
+    trail = Trail(
+        points=np.stack([x, np.zeros_like(x)], axis=1),
+        half_width=np.full(len(x), 1.5),
+        material=np.full(len(x), C.DIRT_TRAIL, np.uint8),
+        edge_noise_m=0.0,
+    )
+    return Layout(
+        size_m=size,
+        heights=np.zeros((9, 9), np.float32),
+        material=material,
+        region=np.ones((px, px), np.uint16),
+        trail_distance=np.abs(gy).astype(np.float32),
+        trail=trail,
+    )
+
+
+def _bank_gap(xy: np.ndarray, yaw: float) -> float:
+    """Metres from the footprint to the mud banks (negative: in one), from the geometry (a
+    dense grid over the chassis), not from the texel grid."""
+    pts = footprint_points(xy, yaw, 41)
+    px, py = pts[:, 0], np.abs(pts[:, 1])  # the banks mirror each other across the trail
+    dx = np.maximum(np.maximum(_GAP_X[0] - px, px - _GAP_X[1]), 0.0)
+    dy = np.maximum(np.maximum(_GAP_HALF_M - py, py - 3.0), 0.0)
+    outside = np.hypot(dx, dy)
+    return float(np.where(outside > 0, outside, -1.0).min())
+
+
+def test_a_robot_stuck_at_a_narrow_gap_backs_up_turns_and_drives_through() -> None:
+    """At the mouth of a gap between mud banks, at an angle, a corner 11 cm from the mud (inside
+    the guard's margin, as slip leaves it): every move ahead comes closer, so the guard makes it
+    stand (without the manoeuvre it stood the whole 90 s here). The driver then plans a manoeuvre (back up, turn, drive on) and goes through the
+    gap, never closer to the mud than ``RECOVERY_FLOOR_M`` (less the texel grid). Before, it
+    stood there for the rest of a 10-minute drive (arid 6: 484 s)."""
+    layout = _gap_layout()
+    cfg = DriverConfig(detours_per_minute=0.0, stops_per_minute=0.0)
+    driver = Demonstrator(layout, cfg, np.random.default_rng(0), 0.1)
+    yaw = 0.5  # 29 degrees off the trail, towards the left bank
+    # the front-left corner in the gap's mouth, 11 cm from the corner of the left bank
+    corner = np.array([0.5 * FOOTPRINT_M[0], 0.5 * FOOTPRINT_M[1]])
+    c, s = np.cos(yaw), np.sin(yaw)
+    xy = np.array([_GAP_X[0] - 0.05, _GAP_HALF_M - 0.10]) - np.array(
+        [c * corner[0] - s * corner[1], s * corner[0] + c * corner[1]]
+    )
+    start = _bank_gap(xy, yaw)
+    assert 0.0 < start < GUARD_MARGIN_M, start
+    stood = 0
+    closest = start
+    for _ in range(900):  # 90 s at 10 Hz, the unicycle exactly
+        T = np.eye(4)
+        T[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+        T[:2, 3] = xy
+        cmd = driver.command(T)
+        stood += cmd == Command(0.0, 0.0)
+        poses, yaws = rollout(xy, yaw, cmd, 0.1)
+        xy, yaw = poses[-1], float(yaws[-1])
+        closest = min(closest, _bank_gap(xy, yaw))
+        if xy[0] > _GAP_X[1] + 1.0:
+            break
+    assert xy[0] > _GAP_X[1] + 1.0, (
+        f"stuck at {xy.round(2)}, yaw {yaw:.2f} ({stood} ticks standing)"
+    )
+    assert driver.recoveries >= 1
+    assert closest >= RECOVERY_FLOOR_M - layout.texel_m, closest
