@@ -68,17 +68,18 @@ class ZeroShotCommand(Command):
         if not opts.data:
             raise ConfigError("flint eval zero-shot needs data=<RELLIS-3D folder>")
         collapse_luts(opts.collapse)  # a bad collapse is refused before any work
-        dataset = Rellis3D(opts.data, split=opts.split or None)
-        total = min(len(dataset), opts.max_frames) if opts.max_frames else len(dataset)
         executor = build_executor(cfg.get("executor"), progress=opts.progress)
         work = ZeroShotWork(plain_config(cfg), frame_progress=opts.progress and executor.in_process)
-        tasks = [Task(f"{seq}[{a}:{b}]", (a, b)) for seq, a, b in sequence_spans(dataset, total)]
-        t0 = time.perf_counter()
         with executor:
             # a cluster's workers build their backbone and heads while this process builds its own
-            executor.prepare(work, tasks=len(tasks))
+            executor.prepare(work)
             backbone = build_plugin(self.registry, "backbone", cfg.backbone)
-            heads = load_heads(list(opts.heads), backbone)
+            heads = load_heads(list(opts.heads), backbone)  # a bad head is refused before the data
+            dataset = Rellis3D(opts.data, split=opts.split or None)
+            total = min(len(dataset), opts.max_frames) if opts.max_frames else len(dataset)
+            spans = sequence_spans(dataset, total)
+            tasks = [Task(f"{seq}[{a}:{b}]", (a, b)) for seq, a, b in spans]
+            t0 = time.perf_counter()
             live = EvalLive(self.registry, cfg, opts, backbone, heads)
             outcomes = executor.map(work, tasks, desc="zero-shot", state=live)
         seconds = time.perf_counter() - t0
