@@ -176,33 +176,50 @@ _START = np.array([4.9, 0.3])
 """Where the guard tests stand, facing along the trail (+y): on a bend, beside the mud."""
 
 
+_WORLD_M, _WORLD_PX = 16.0, 800
+"""The guard tests' worlds: 16 m of dirt trail at 2 cm texels."""
+
+
+def _texel_centres() -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) of every texel centre of the guard tests' worlds, [iy, ix] (iy grows with y)."""
+    centres = (np.arange(_WORLD_PX) + 0.5) * (_WORLD_M / _WORLD_PX) - _WORLD_M / 2
+    gx, gy = np.meshgrid(centres, centres)
+    return gx, gy
+
+
+def _dirt_layout(mud: np.ndarray, points: np.ndarray, trail_distance: np.ndarray) -> Layout:
+    """A flat guard-test world of dirt trail, mud where ``mud`` holds, the trail through
+    ``points`` (3 m wide)."""
+    material = np.full(mud.shape, C.DIRT_TRAIL, np.uint8)
+    material[mud] = C.MUD
+    trail = Trail(
+        points=points,
+        half_width=np.full(len(points), 1.5),
+        material=np.full(len(points), C.DIRT_TRAIL, np.uint8),
+        edge_noise_m=0.0,
+    )
+    return Layout(
+        size_m=_WORLD_M,
+        heights=np.zeros((9, 9), np.float32),
+        material=material,
+        region=np.ones(mud.shape, np.uint16),
+        trail_distance=trail_distance.astype(np.float32),
+        trail=trail,
+    )
+
+
 def _bend_with_mud(mud: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> Layout:
     """A 16 m world of dirt trail at 2 cm texels, the trail a circle of 5 m radius (a bend
     everywhere), mud where ``mud(x, y)`` holds (default: a disc just inside the bend, ahead
     of ``_START``)."""
-    size, px = 16.0, 800
-    centres = (np.arange(px) + 0.5) * (size / px) - size / 2
-    gx, gy = np.meshgrid(centres, centres)  # [iy, ix]: iy grows with y
-    material = np.full((px, px), C.DIRT_TRAIL, np.uint8)
+    gx, gy = _texel_centres()
     if mud is None:
-        material[np.hypot(gx - _MUD_CENTRE[0], gy - _MUD_CENTRE[1]) < _MUD_RADIUS] = C.MUD
+        wet = np.hypot(gx - _MUD_CENTRE[0], gy - _MUD_CENTRE[1]) < _MUD_RADIUS
     else:
-        material[mud(gx, gy)] = C.MUD
+        wet = mud(gx, gy)
     theta = np.linspace(0.0, 2 * np.pi, 126, endpoint=False)
-    trail = Trail(
-        points=5.0 * np.stack([np.cos(theta), np.sin(theta)], axis=1),
-        half_width=np.full(126, 1.5),
-        material=np.full(126, C.DIRT_TRAIL, np.uint8),
-        edge_noise_m=0.0,
-    )
-    return Layout(
-        size_m=size,
-        heights=np.zeros((9, 9), np.float32),
-        material=material,
-        region=np.ones((px, px), np.uint16),
-        trail_distance=np.abs(np.hypot(gx, gy) - 5.0).astype(np.float32),
-        trail=trail,
-    )
+    circle = 5.0 * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    return _dirt_layout(wet, circle, np.abs(np.hypot(gx, gy) - 5.0))
 
 
 def _mud_gap(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
@@ -288,27 +305,10 @@ _GAP_HALF_M = 0.72
 def _gap_layout() -> Layout:
     """A 16 m world of dirt trail at 2 cm texels, a straight trail along y = 0 (3 m wide),
     mud on both sides of it for ``_GAP_X`` leaving a ``2 * _GAP_HALF_M`` gap."""
-    size, px = 16.0, 800
-    centres = (np.arange(px) + 0.5) * (size / px) - size / 2
-    gx, gy = np.meshgrid(centres, centres)
-    material = np.full((px, px), C.DIRT_TRAIL, np.uint8)
+    gx, gy = _texel_centres()
     banks = (gx > _GAP_X[0]) & (gx < _GAP_X[1]) & (np.abs(gy) > _GAP_HALF_M) & (np.abs(gy) < 3)
-    material[banks] = C.MUD
     x = np.arange(-7.0, 7.0, 0.25)
-    trail = Trail(
-        points=np.stack([x, np.zeros_like(x)], axis=1),
-        half_width=np.full(len(x), 1.5),
-        material=np.full(len(x), C.DIRT_TRAIL, np.uint8),
-        edge_noise_m=0.0,
-    )
-    return Layout(
-        size_m=size,
-        heights=np.zeros((9, 9), np.float32),
-        material=material,
-        region=np.ones((px, px), np.uint16),
-        trail_distance=np.abs(gy).astype(np.float32),
-        trail=trail,
-    )
+    return _dirt_layout(banks, np.stack([x, np.zeros_like(x)], axis=1), np.abs(gy))
 
 
 def _bank_gap(xy: np.ndarray, yaw: float) -> float:
