@@ -6,13 +6,16 @@
 Per drive: non-traversable contacts (``violations``), obstacle contacts (``collisions``), the
 distance driven and its share over ground other than the trail's material (under the base
 link: a rough stand-in for the audit's off-trail share of the 2 s corridor), the longest
-stretch standing still, the detours driven, the manoeuvres out of a place where the guard made
-the robot stand (``recoveries``), the wall time.
+stretch standing still, the detours driven and tried, the manoeuvres out of a place where the
+guard made the robot stand (``recoveries``), a hash of every odometry pose (two drivers that
+drive alike give the same), the wall time. Run from an older checkout (or with its
+``plugins/sim`` first on PYTHONPATH) it drives that checkout's driver.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import time
 
@@ -26,9 +29,11 @@ def drive(biome: str, seed: int, duration: float, driver: DriverConfig) -> dict[
     with Simulation(load_biome(biome), seed, driver=driver) as sim:
         trail = set(sim.layout.trail.material.tolist())
         dist, off, prev, still_since, longest = 0.0, 0.0, None, None, 0.0
+        poses = hashlib.sha256()
         for sample in sim.run(duration, render=False):
             if not isinstance(sample, OdomSample):
                 continue
+            poses.update(np.ascontiguousarray(sample.T_odom_base).tobytes())
             xy = sample.T_odom_base[:2, 3].copy()
             if prev is not None:
                 step = float(np.linalg.norm(xy - prev))
@@ -50,7 +55,9 @@ def drive(biome: str, seed: int, duration: float, driver: DriverConfig) -> dict[
             "off_trail_share": round(off / max(dist, 1e-9), 3),
             "longest_still_s": round(longest, 1),
             "detours": sim.driver.detours,
-            "recoveries": sim.driver.recoveries,
+            "detour_tries": getattr(sim.driver, "detour_tries", None),  # None: an older driver
+            "recoveries": getattr(sim.driver, "recoveries", None),
+            "odometry_sha256": poses.hexdigest()[:16],
             "wall_s": round(time.time() - start, 1),
         }
 

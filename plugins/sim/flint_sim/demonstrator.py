@@ -28,7 +28,7 @@ from flint_sim.config import DriverConfig
 from flint_sim.detour import DetourPlanner
 from flint_sim.noise import draw
 from flint_sim.ontology import TRAVERSABLE, lut
-from flint_sim.recovery import Move, Recovery
+from flint_sim.recovery import Move, Recovery, wrap_angle
 from flint_sim.robot import FOOTPRINT_M
 from flint_sim.terrain import TRAIL_SPACING_M, Layout
 
@@ -216,6 +216,8 @@ class Demonstrator:
         self.next_detour = self._draw_detour_wait()
         self.detours = 0
         """Detours started so far."""
+        self.detour_tries = 0
+        """Times a detour was due and looked for (``detours`` of them found a way)."""
         self.rejoins = 0
         """Times the driver left a detour's plan and planned its way back."""
         self.held = 0
@@ -260,6 +262,7 @@ class Demonstrator:
         nothing is reachable (hazards lining the trail, say) it tries again ``DETOUR_RETRY_S``
         later, not a whole drawn wait later."""
         self.next_detour = self.t + DETOUR_RETRY_S
+        self.detour_tries += 1
         n = len(self.trail.points)
         anchor = self._free_trail_point(i + round(DETOUR_RUNUP_M / TRAIL_SPACING_M))
         if anchor is None:
@@ -327,7 +330,7 @@ class Demonstrator:
             return None
         goal = self.path[min(self.path_index + lookahead, len(self.path) - 1)]
         d = goal - xy
-        error = float(np.angle(np.exp(1j * (np.arctan2(d[1], d[0]) - yaw))))
+        error = wrap_angle(float(np.arctan2(d[1], d[0])) - yaw)
         # a skid-steer turns on the spot: slow down for a sharp turn instead of circling wide
         self.v = min(self.v, max(0.1, DETOUR_SPEED_MPS * float(np.cos(min(abs(error), 1.45)))))
         return HEADING_GAIN * error
@@ -444,10 +447,8 @@ class Demonstrator:
         ``RECOVERY_RETRY_S`` later."""
         self.next_recovery = self.t + RECOVERY_RETRY_S
         if self.recovery is None:
-            if self._clearance is None:
-                self._clearance = clearance_map(self.layout)
             self.recovery = Recovery(
-                self._clearance,
+                self._clearance_field(),
                 self.layout.texel_m,
                 self.layout.size_m,
                 self.obstacle_xy,
@@ -464,7 +465,7 @@ class Demonstrator:
             goals = self.trail.points[k]
             tangent = self.trail.tangent(k)
             goal_yaws = np.arctan2(tangent[:, 1], tangent[:, 0])
-        now = float(self.clearance(xy[None, :], np.array([yaw]))[0].min())
+        now = float(self._clearance_at(xy, yaw).min())
         found = self.recovery.plan(
             xy,
             yaw,
@@ -487,7 +488,7 @@ class Demonstrator:
         allows, or when it takes longer than ``RECOVERY_TIMEOUT_S``; done, the driver goes on
         from where the manoeuvre left it."""
         assert self.manoeuvre is not None
-        now = float(self.clearance(xy[None, :], np.array([yaw]))[0].min())
+        now = float(self._clearance_at(xy, yaw).min())
         if now < self.manoeuvre_floor - RECOVERY_DRIFT_M or self.t > self.manoeuvre_until:
             self.manoeuvre = None  # off what was planned: stand, and plan again soon
             self.next_recovery = self.t + 0.5
@@ -495,7 +496,7 @@ class Demonstrator:
             return Command(0.0, 0.0)
         while self.manoeuvre:
             move = self.manoeuvre[0]
-            error = float(np.angle(np.exp(1j * (move.yaw - yaw))))
+            error = wrap_angle(move.yaw - yaw)
             if move.kind == "turn":
                 if abs(error) > np.radians(2.0):
                     omega = float(np.clip(2.0 * error, -RECOVERY_TURN, RECOVERY_TURN))
@@ -546,7 +547,7 @@ class Demonstrator:
         moves += [Command(back, 0.0), Command(0.0, -w), Command(back, -w)]
         # without a turn in the command, "turning on the spot" is standing: not before backing up
         options = [*dict.fromkeys(m for m in moves if m.v or m.omega), Command(0.0, 0.0)]
-        now = self.clearance(xy[None, :], np.array([yaw]))[0]
+        now = self._clearance_at(xy, yaw)
         self.held_guarded += 1
         for k, option in enumerate(options):
             if k == len(options) - 1 or self.keeps_clearance(xy, yaw, option, now):
@@ -570,13 +571,22 @@ class Demonstrator:
         positions, (S,) yaws) to non-traversable ground (:func:`clearance_map`; negative on
         it). At least ``m``: the footprint grown by ``m`` on every side (corners rounded) is
         clear of it, to within the sampling (``OUTLINE_STEP_M``) and the texel grid."""
-        if self._clearance is None:  # once per layout
-            self._clearance = clearance_map(self.layout)
+        field = self._clearance_field()
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         bx, by = _OUTLINE[None, :, 0], _OUTLINE[None, :, 1]
         pts = np.stack([xy[:, :1] + c * bx - s * by, xy[:, 1:] + s * bx + c * by], axis=-1)
         iy, ix = self.layout.texel_index(pts)
-        return self._clearance[iy, ix].min(axis=1).astype(np.float64)
+        return field[iy, ix].min(axis=1).astype(np.float64)
+
+    def _clearance_field(self) -> np.ndarray:
+        """:func:`clearance_map` of this layout, computed once."""
+        if self._clearance is None:
+            self._clearance = clearance_map(self.layout)
+        return self._clearance
+
+    def _clearance_at(self, xy: np.ndarray, yaw: float) -> np.ndarray:
+        """(2,) :meth:`clearance` of the footprint at the one pose (xy, yaw)."""
+        return self.clearance(xy[None, :], np.array([yaw]))[0]
 
     def clearance(self, xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         """(S, 2) clearance (metres) of the footprint at poses ((S, 2) positions, (S,) yaws):

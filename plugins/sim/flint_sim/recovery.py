@@ -37,11 +37,17 @@ SWITCH_COST = 0.2
 """Changing between driving, backing and turning costs this much (a manoeuvre of few moves)."""
 TURN_SPARE_M = 0.03
 """A pose reached turning on the spot needs this much more clearance than the floor: a
-skid-steer turning on the spot drifts (in the simulator about 1.5 cm per 5 degrees)."""
+skid-steer turning on the spot drifts (the simulated Husky by centimetres, traced on a
+10-minute arid drive)."""
 PREFERRED_M = 0.15
 """Each move costs ``CLEARANCE_COST`` times what its pose's clearance falls short of this:
 the manoeuvre keeps away from bad ground where it can."""
 CLEARANCE_COST = 0.5
+
+
+def wrap_angle(a: float) -> float:
+    """``a`` (radians) wrapped into (-pi, pi]."""
+    return float(np.angle(np.exp(1j * a)))
 
 
 @dataclass(frozen=True)
@@ -152,7 +158,7 @@ class Recovery:
         def is_goal(x: float, y: float, h: int) -> bool:
             d = np.hypot(goals[:, 0] - x, goals[:, 1] - y)
             k = int(np.argmin(d))
-            err = abs(float(np.angle(np.exp(1j * (h * dtheta - goal_yaws[k])))))
+            err = abs(wrap_angle(h * dtheta - goal_yaws[k]))
             return (
                 d[k] <= goal_radius_m and err <= goal_yaw_tol and clear(x, y, h) >= goal_clearance
             )
@@ -214,7 +220,7 @@ def _moves(parents: dict, key: tuple[int, int, int], dtheta: float) -> list[Move
     states.reverse()
     moves: list[Move] = []
     for x, y, h, kind in states[1:]:
-        move = Move(kind, x, y, float(np.angle(np.exp(1j * h * dtheta))))
+        move = Move(kind, x, y, wrap_angle(h * dtheta))
         if moves and moves[-1].kind == kind:
             moves[-1] = move
         else:
