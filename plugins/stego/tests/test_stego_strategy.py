@@ -186,10 +186,10 @@ def _busy_s() -> float:
 
 
 def _label_rounds(
-    strategy: StegoStrategy, scene: Scene, rounds: int = 5
+    strategy: StegoStrategy, scene: Scene, rounds: int = 8, quiet: int = 3
 ) -> list[tuple[float, float]]:
     """(best label wall time, other processes' cores) for rounds of 200 labels on two threads,
-    until one was quiet (:data:`QUIET_CORES`)."""
+    until ``quiet`` were quiet (:data:`QUIET_CORES`; one quiet round varied 1.56-2.06 ms here)."""
     out = []
     with torch_threads(2):
         for _ in range(rounds):
@@ -202,7 +202,7 @@ def _label_rounds(
             wall = time.perf_counter() - t0
             others = max(0.0, (_busy_s() - busy) - (time.process_time() - own)) / wall
             out.append((best, others))
-            if others <= QUIET_CORES:
+            if sum(o <= QUIET_CORES for _, o in out) >= quiet:
                 break
     return out
 
