@@ -154,6 +154,14 @@ class WorldConfig:
     """Share of the water, mud, rubble and tall-grass patches placed at the trail's edge (eating
     into the verge and the trail's side, the centre line kept drivable) instead of beyond the
     verge."""
+    lane_hazards: float = 0.15
+    """Share of the edge patches laid across the trail's middle instead, with a lane of
+    ``lane_m`` kept open at the other side of the trail (and its verge): a puddle or a mud hole
+    on the driving line that the driver steers around, as on a real trail, so the ground straight
+    ahead is not always the drivable kind. 0: every edge patch leaves the middle clear."""
+    lane_m: float = 1.4
+    """Width of the lane kept open inside the trail's edge beside a patch across the trail (the
+    verge beyond it is kept open too)."""
     clear_middle_m: float = 0.7
     """Half width around the trail's centre line that no hazard covers (at least half the trail's
     own half width): the Husky (0.67 m wide) fits with room to spare, so edge hazards reach
@@ -170,6 +178,9 @@ class WorldConfig:
     bushes: int = 120
     rocks: int = 40
     logs: int = 20
+    tree_trunk_m: list[float] = field(default_factory=lambda: [4.0, 9.0])
+    """Range of a tree's bare trunk below its crown (the crown adds 2-6 m): tall trunks lift
+    the crowns of near trees out of the camera's view and show the ground between them."""
     conifer_fraction: float = 0.4
     """Share of trees that are conifers (cone canopy) rather than round-canopy broadleaf."""
     obstacle_band_m: float = 28.0

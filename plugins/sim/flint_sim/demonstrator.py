@@ -30,7 +30,7 @@ from flint_sim.noise import draw
 from flint_sim.ontology import TRAVERSABLE, lut
 from flint_sim.recovery import Move, Recovery, wrap_angle
 from flint_sim.robot import FOOTPRINT_M
-from flint_sim.terrain import TRAIL_SPACING_M, Layout
+from flint_sim.terrain import MIN_LANE_M, TRAIL_SPACING_M, Layout
 
 MAX_ACCEL = 0.8
 MAX_OMEGA = 1.0
@@ -200,7 +200,7 @@ class Demonstrator:
     ) -> None:
         self.layout, self.cfg, self.rng, self.dt = layout, cfg, rng, dt
         self.trail = layout.trail
-        self.room = _side_room(layout)
+        self.room = side_room(layout)
         """(N, 2) drivable ground beside each trail point: metres to the left, to the right."""
         self.planner = DetourPlanner(layout, obstacles, HALF_DIAGONAL_M, cfg.clearance_m)
         self.rescue = self.planner.with_margin(HALF_DIAGONAL_M)
@@ -448,7 +448,7 @@ class Demonstrator:
         self.next_recovery = self.t + RECOVERY_RETRY_S
         if self.recovery is None:
             self.recovery = Recovery(
-                self._clearance_field(),
+                self.clearance_field(),
                 self.layout.texel_m,
                 self.layout.size_m,
                 self.obstacle_xy,
@@ -462,9 +462,13 @@ class Demonstrator:
             goal_yaws = np.arctan2(d[:, 1], d[:, 0]) if len(k) else np.array([yaw])
         else:
             k = (i + np.arange(lo, hi)) % len(self.trail.points)
-            goals = self.trail.points[k]
             tangent = self.trail.tangent(k)
             goal_yaws = np.arctan2(tangent[:, 1], tangent[:, 0])
+            # on the centre line, or the nearest the driver may keep to it (a hazard across it)
+            offset = np.array([np.clip(0.0, *self.offset_bounds(int(j))) for j in k])
+            goals = self.trail.points[k] + offset[:, None] * np.stack(
+                [-tangent[:, 1], tangent[:, 0]], axis=1
+            )
         now = float(self._clearance_at(xy, yaw).min())
         found = self.recovery.plan(
             xy,
@@ -571,14 +575,14 @@ class Demonstrator:
         positions, (S,) yaws) to non-traversable ground (:func:`clearance_map`; negative on
         it). At least ``m``: the footprint grown by ``m`` on every side (corners rounded) is
         clear of it, to within the sampling (``OUTLINE_STEP_M``) and the texel grid."""
-        field = self._clearance_field()
+        field = self.clearance_field()
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         bx, by = _OUTLINE[None, :, 0], _OUTLINE[None, :, 1]
         pts = np.stack([xy[:, :1] + c * bx - s * by, xy[:, 1:] + s * bx + c * by], axis=-1)
         iy, ix = self.layout.texel_index(pts)
         return field[iy, ix].min(axis=1).astype(np.float64)
 
-    def _clearance_field(self) -> np.ndarray:
+    def clearance_field(self) -> np.ndarray:
         """:func:`clearance_map` of this layout, computed once."""
         if self._clearance is None:
             self._clearance = clearance_map(self.layout)
@@ -689,17 +693,59 @@ def _pursuit(xy: np.ndarray, yaw: float, goal: np.ndarray, v: float) -> float:
     return 2.0 * max(v, 0.3) * local_y / dist2
 
 
-def _side_room(layout: Layout) -> np.ndarray:
+def side_room(layout: Layout) -> np.ndarray:
     """(N, 2) metres of traversable ground from each trail point along its normal, to the left
-    and to the right (up to the trail's half width plus a metre), at ``ROOM_STEP_M``."""
+    and to the right (up to the trail's half width plus a metre), at ``ROOM_STEP_M``.
+
+    Where a hazard lies across the centre line (or leaves it a run narrower than
+    ``MIN_LANE_M``), the room is that of the widest traversable run beside it (the lane): one of
+    the two is then negative, e.g. (1.6, -0.3) for a lane from 0.3 m
+    to 1.6 m on the left, so that the driver's offset bounds keep it in that lane."""
     trail = layout.trail
     n = len(trail.points)
     tangent = trail.tangent(np.arange(n))
     normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
     steps = np.arange(0.0, float(trail.half_width.max()) + 1.0, ROOM_STEP_M)
     room = np.empty((n, 2))
+    bad_sides = []
     for k, side in enumerate((1.0, -1.0)):
         xy = trail.points[:, None, :] + side * steps[None, :, None] * normal[:, None, :]
         bad = ~_TRAVERSABLE[layout.material_at(xy)]
         room[:, k] = np.where(bad.any(axis=1), steps[bad.argmax(axis=1)], steps[-1])
+        bad_sides.append(bad)
+    # the centre line blocked, or its run too narrow for the chassis: a run beside it, the one
+    # the previous point's continues into (so the lane is one side all along), else the widest
+    for p in np.nonzero(room.sum(axis=1) < MIN_LANE_M)[0]:
+        prev = np.array([-room[p - 1, 1], room[p - 1, 0]])
+        lane = _lane_room(bad_sides[0][p], bad_sides[1][p], steps, prev)
+        if lane.sum() > room[p].sum():
+            room[p] = lane
     return room
+
+
+def _lane_room(
+    bad_left: np.ndarray, bad_right: np.ndarray, steps: np.ndarray, prev: np.ndarray
+) -> np.ndarray:
+    """(left, right) room of a traversable run on a normal, in the convention of
+    :func:`side_room` (the bad samples bounding the run; 0, 0 if none): the run overlapping the
+    interval ``prev`` (low, high) the most, by at least the chassis' width, else the widest."""
+    line = np.concatenate([bad_right[:0:-1], bad_left])  # from the right's far end to the left's
+    pos = np.concatenate([-steps[:0:-1], steps])
+    runs = []
+    start = None
+    for j, blocked in enumerate(np.append(line, True)):
+        if not blocked and start is None:
+            start = j
+        elif blocked and start is not None:
+            low = pos[start - 1] if start > 0 else pos[0]
+            high = pos[j] if j < len(pos) else pos[-1]
+            runs.append((low, high))
+            start = None
+    if not runs:
+        return np.zeros(2)
+    overlap = [min(high, prev[1]) - max(low, prev[0]) for low, high in runs]
+    best = int(np.argmax(overlap))
+    if overlap[best] < FOOTPRINT_M[1]:
+        best = int(np.argmax([high - low for low, high in runs]))
+    low, high = runs[best]
+    return np.array([high, -low])

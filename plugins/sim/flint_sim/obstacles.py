@@ -13,6 +13,7 @@ import numpy as np
 
 from flint_sim.config import WorldConfig
 from flint_sim.meshes import Mesh, blob, cylinder, merge, rotation_y
+from flint_sim.noise import draw
 from flint_sim.ontology import C, by_name
 from flint_sim.terrain import Layout
 
@@ -53,7 +54,7 @@ def _tint(rgb: list[int], jitter: float, rng: np.random.Generator) -> tuple[floa
 
 def _tree(cfg: WorldConfig, rng: np.random.Generator) -> tuple[list[Part], float]:
     pal = cfg.objects
-    trunk_r, trunk_h = rng.uniform(0.12, 0.3), rng.uniform(2.0, 4.0)
+    trunk_r, trunk_h = rng.uniform(0.12, 0.3), draw(rng, cfg.tree_trunk_m, "world.tree_trunk_m")
     trunk = Part(
         cylinder(trunk_r, trunk_h + 1.0, 7, trunk_r * 0.7),
         _tint(pal.trunk, pal.jitter, rng),

@@ -25,6 +25,10 @@ from flint_sim.scene import Scene, build_scene, quiet_stdout
 from flint_sim.terrain import Layout, generate_layout
 
 SETTLE_S = 0.5
+SPAWN_MARGIN_M = 0.15
+"""The robot starts on the trail where its chassis is this far from non-traversable ground..."""
+SPAWN_RUNUP = 12
+"""...and the driver may keep to the centre line for this many trail points (3 m) on."""
 _SPEED_FACTOR = lut("speed_factor", np.float64)
 
 
@@ -104,7 +108,6 @@ class Simulation:
         self.layout = generate_layout(world, layout_rng)
         self.scene: Scene = build_scene(self.layout, world, scene_rng)
         p.setTimeStep(1.0 / self.physics.physics_hz, physicsClientId=self.scene.client)
-        self.robot = self._spawn_robot()
         self.driver = Demonstrator(
             self.layout,
             driver or DriverConfig(),
@@ -112,6 +115,7 @@ class Simulation:
             self.control_div / self.physics.physics_hz,
             [(o.xy, o.radius) for o in self.scene.obstacles],
         )
+        self.robot = self._spawn_robot()
         self.controller: Controller = controller or self.driver.command
         """Maps the base pose to a command: the demonstrator, or a closed-loop planner."""
         self.rig: CameraRig | None = None
@@ -129,6 +133,25 @@ class Simulation:
         """Odometry ticks on which the robot touched an obstacle."""
         self._settle()
 
+    def _clear_start(self, i: int) -> int:
+        """The first trail point from ``i`` on where the chassis stands ``SPAWN_MARGIN_M`` clear
+        of non-traversable ground and may drive on along the centre line (a hazard across the
+        trail may cover it at ``i``; obstacles stand off the trail surface)."""
+        trail = self.layout.trail
+        field = self.driver.clearance_field()
+        n = len(trail.points)
+        for k in range(i, i + n):
+            t = trail.tangent(k % n)
+            yaw = float(np.arctan2(t[1], t[0]))
+            iy, ix = self.layout.texel_index(footprint_points(trail.points[k % n], yaw, n=12))
+            ahead = [self.driver.offset_bounds((k + j) % n) for j in range(SPAWN_RUNUP)]
+            if field[iy, ix].min() >= SPAWN_MARGIN_M and all(lo <= 0 <= hi for lo, hi in ahead):
+                return k % n
+        raise ConfigError(
+            f"world {self.world.name!r}: no place on the trail where the robot stands clear of "
+            "hazards; lower lane_hazards or edge_hazards"
+        )
+
     def _spawn_robot(self) -> Husky:
         trail = self.layout.trail
         i = int(
@@ -136,6 +159,7 @@ class Simulation:
                 0, len(trail.points)
             )
         )
+        i = self._clear_start(i)
         xy = trail.points[i]
         t = trail.tangent(i)
         with quiet_stdout():

@@ -23,6 +23,12 @@ from flint_sim.ontology import CLASSES, GROUND, TRAVERSABLE, by_name
 TRAIL_SPACING_M = 0.25
 MIN_CLEAR_MIDDLE_M = 0.5
 """Smallest ``clear_middle_m``: half the Husky's 0.67 m width and the driver's guard margin."""
+LANE_SPARE_M = 0.4
+"""An across patch needs the trail this much wider than its lane (else it stays at the edge)."""
+LANE_RUNUP_M = 3.0
+"""The lane beside an across patch stays open this far before and after the patch."""
+MIN_LANE_M = 1.1
+"""Narrowest ``lane_m``: the Husky's 0.67 m width with the guard's margin on both sides."""
 
 
 @dataclass
@@ -205,28 +211,77 @@ def _hazard_kinds(cfg: WorldConfig) -> list[int]:
 
 
 def _paint_patches(
-    material: np.ndarray, cfg: WorldConfig, trail: Trail, rng: np.random.Generator
-) -> np.ndarray:
+    material: np.ndarray,
+    cfg: WorldConfig,
+    trail: Trail,
+    nearest: np.ndarray,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
     """Noisy discs of water, mud, rubble and tall grass beside the trail: most clear of the
-    verge, a share (``edge_hazards``) at the trail's edge where a planner meets them. Returns a (M, M) bool map
-    of the edge patches, whose texels on the trail's drivable middle are restored afterwards."""
+    verge, a share (``edge_hazards``) at the trail's edge where a planner meets them, and of
+    those a share (``lane_hazards``) across the trail's middle, a lane of ``lane_m`` kept at the
+    other side. Returns two (M, M) bool maps: the texels the trail and verge must not repaint
+    (edge and across patches, lanes excluded), and those of the across patches, where the
+    trail's drivable middle is not restored either."""
     texel = cfg.size_m / material.shape[0]
     edge = np.zeros(material.shape, bool)
+    across = np.zeros(material.shape, bool)
+    lanes = np.zeros(material.shape, bool)
     for cls in _hazard_kinds(cfg):
         i = int(rng.integers(0, len(trail.points)))
         radius = draw(rng, cfg.patch_radius_m)
         normal = trail.tangent(i)[::-1] * np.array([-1.0, 1.0])
         side = rng.choice([-1.0, 1.0])
         at_edge = rng.uniform() < cfg.edge_hazards
-        if at_edge:  # centred just outside the trail surface: it eats the verge and the side
+        # drawn only where across patches are asked for, so worlds without them stay as they were
+        cross = at_edge and cfg.lane_hazards > 0 and rng.uniform() < cfg.lane_hazards
+        cross = cross and 2 * trail.half_width[i] >= cfg.lane_m + LANE_SPARE_M
+        if cross:  # centred on the trail's hazard side, reaching over the centre line
+            offset = trail.half_width[i] * rng.uniform(0.1, 0.6)
+        elif at_edge:  # centred just outside the trail surface: it eats the verge and the side
             offset = trail.half_width[i] + 0.3 * radius + rng.uniform(0, cfg.trail.verge_m)
         else:
             offset = trail.half_width[i] + cfg.trail.verge_m + 0.5 + radius + rng.uniform(0, 5)
         centre = trail.points[i] + side * offset * normal
         painted = _paint_blob(material, centre, radius, cls, cfg.size_m, texel, rng)
-        if at_edge and painted is not None:
-            edge[painted] = True
-    return edge
+        if painted is None or not at_edge:
+            continue
+        edge[painted] = True
+        if cross:
+            across[painted] = True
+            _mark_lane(lanes, cfg, trail, nearest, i, -side, radius)
+    # a lane stays open whatever else was painted on it: trail and verge repaint it
+    return edge & ~lanes, across & ~lanes
+
+
+def _mark_lane(
+    lanes: np.ndarray,
+    cfg: WorldConfig,
+    trail: Trail,
+    nearest: np.ndarray,
+    i: int,
+    side: float,
+    radius: float,
+) -> None:
+    """Mark the lane beside an across patch at trail point ``i``: from ``lane_m`` inside the
+    trail's edge on ``side`` out over the verge, along the patch and ``LANE_RUNUP_M`` before and
+    after it, so the driver can move over before the patch starts."""
+    m = lanes.shape[0]
+    texel = cfg.size_m / m
+    reach = radius * 1.4 + LANE_RUNUP_M + trail.half_width[i] + cfg.trail.verge_m
+    lo = ((trail.points[i] - reach + cfg.size_m / 2) / texel).astype(int).clip(0, m)
+    hi = ((trail.points[i] + reach + cfg.size_m / 2) / texel).astype(int).clip(0, m)
+    iy, ix = np.mgrid[lo[1] : hi[1], lo[0] : hi[0]]
+    k = nearest[iy, ix]
+    n = len(trail.points)
+    along = np.abs((k - i + n // 2) % n - n // 2) * TRAIL_SPACING_M
+    tangent = trail.tangent(k)
+    normal = np.stack([-tangent[..., 1], tangent[..., 0]], axis=-1)
+    xy = np.stack([ix, iy], axis=-1) * texel + texel / 2 - cfg.size_m / 2
+    lateral = side * np.sum((xy - trail.points[k]) * normal, axis=-1)
+    half = trail.half_width[k]
+    band = (lateral >= half - cfg.lane_m) & (lateral <= half + cfg.trail.verge_m)
+    lanes[iy, ix] |= band & (along <= radius * 1.4 + LANE_RUNUP_M)
 
 
 def _paint_blob(
@@ -319,7 +374,7 @@ def generate_layout(cfg: WorldConfig, rng: np.random.Generator) -> Layout:
         )
     dist, nearest = _trail_fields(trail, m, cfg.size_m)
     material = _background(cfg, rng, m)
-    edge_patches = _paint_patches(material, cfg, trail, rng)
+    edge_patches, across = _paint_patches(material, cfg, trail, nearest, rng)
     edge = np.clip(fbm(rng, (m, m), 1.0 / (cfg.size_m / m)), -1, 1) * trail.edge_noise_m
     ragged = dist + edge
     verge = (ragged < trail.half_width[nearest] + cfg.trail.verge_m) & ~edge_patches
@@ -327,6 +382,7 @@ def generate_layout(cfg: WorldConfig, rng: np.random.Generator) -> Layout:
     on_trail = (ragged < trail.half_width[nearest]) & ~edge_patches
     material[on_trail] = trail.material[nearest][on_trail]
     middle = dist < np.maximum(trail.half_width[nearest] * 0.5, cfg.clear_middle_m)
+    middle &= ~across
     material[middle] = trail.material[nearest][middle]  # the centre line stays drivable
     n_v = cfg.terrain_cells + 1
     dist_v = cv2.resize(dist, (n_v, n_v), interpolation=cv2.INTER_LINEAR)
@@ -335,6 +391,11 @@ def generate_layout(cfg: WorldConfig, rng: np.random.Generator) -> Layout:
 
 
 def _check_traversable_corridor(cfg: WorldConfig) -> None:
+    if cfg.lane_hazards > 0 and cfg.lane_m < MIN_LANE_M:
+        raise ConfigError(
+            f"world.lane_m={cfg.lane_m} is too narrow a lane beside hazards across the trail: "
+            f"use at least {MIN_LANE_M} m (the Husky's width and the driver's margins)"
+        )
     if cfg.clear_middle_m < MIN_CLEAR_MIDDLE_M:
         raise ConfigError(
             f"world.clear_middle_m={cfg.clear_middle_m} leaves no room for a Husky between edge "

@@ -19,6 +19,8 @@ SMALL_WORLD: dict[str, Any] = {
     "logs": 6,
     "puddles": 6,
     "mud_patches": 6,
+    "rubble_patches": 6,
+    "tall_grass_patches": 12,
     "obstacle_band_m": 15.0,
     "trail": {"radius_m": 20.0},
 }

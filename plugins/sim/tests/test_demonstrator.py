@@ -171,6 +171,30 @@ def test_the_driver_keeps_to_the_clear_side_where_a_hazard_eats_into_the_trail(
         assert narrowed > 0, "no trail point narrowed by a hazard in this world"
 
 
+def test_the_driver_steers_around_hazards_across_the_trail(world_factory) -> None:
+    """Puddles and mud across the trail's middle (``lane_hazards``) block the centre line for
+    metres at a time, each with a lane beside it; the driver drives through those lanes,
+    never touching the hazard, and laps the loop."""
+    from flint_sim.demonstrator import _TRAVERSABLE
+    from flint_sim.terrain import MIN_LANE_M
+
+    world = world_factory(edge_hazards=1.0, lane_hazards=1.0)
+    with Simulation(world, 2, driver=DriverConfig(stops_per_minute=0.0)) as sim:
+        trail = sim.driver.trail
+        blocked = ~_TRAVERSABLE[sim.layout.material_at(trail.points)]
+        assert blocked.sum() >= 20, "no hazard across the trail in this world"
+        assert sim.driver.room.sum(axis=1).min() >= MIN_LANE_M  # a lane at every point
+        samples = list(sim.run(180.0))
+        violations, collisions = sim.violations, sim.collisions
+    odom = [s for s in samples if isinstance(s, OdomSample)]
+    xy = np.array([s.T_odom_base[:2, 3] for s in odom])
+    passed = {trail.nearest(p) for p in xy[::10]}
+    assert violations == 0 and collisions == 0
+    assert all(s.hazard == 0 for s in odom)
+    assert blocked[sorted(passed)].sum() >= 10, "the drive never passed a blocked stretch"
+    assert np.linalg.norm(np.diff(xy, axis=0), axis=1).sum() > 0.8 * trail.length
+
+
 _MUD_CENTRE, _MUD_RADIUS = np.array([4.1, 1.75]), 1.0
 _START = np.array([4.9, 0.3])
 """Where the guard tests stand, facing along the trail (+y): on a bend, beside the mud."""

@@ -26,7 +26,10 @@ def test_same_seed_same_world_other_seed_other_world(world) -> None:
     assert not np.array_equal(a.material, c.material)
 
 
-def test_trail_middle_is_traversable_and_hazards_meet_its_edge(world) -> None:
+def test_trail_middle_is_traversable_and_hazards_meet_its_edge(world_factory) -> None:
+    """Without hazards across the trail (``lane_hazards``, whose lanes the demonstrator's
+    test drives through) the middle is always drivable."""
+    world = world_factory(lane_hazards=0.0)
     lay = _layout(world)
     middle = lay.trail_distance.ravel() < min(
         world.clear_middle_m, 0.5 * lay.trail.half_width.min()
@@ -140,10 +143,25 @@ def test_tall_grass_patches_line_the_trail(world_factory) -> None:
 
 
 def test_edge_hazards_reach_close_beside_the_wheels_but_not_into_the_middle(world_factory) -> None:
-    world = world_factory(clear_middle_m=0.7)
+    world = world_factory(clear_middle_m=0.7, lane_hazards=0.0)
     lay = _layout(world)
     d, bad = lay.trail_distance.ravel(), ~TRAV[lay.material.ravel()]
     assert not bad[d < 0.7].any()
     assert bad[d < 1.1].any(), "no hazard within 1.1 m of the centre line"
     with pytest.raises(ConfigError, match="clear_middle_m"):
         generate_layout(world_factory(clear_middle_m=0.3), np.random.default_rng(0))
+
+
+def test_hazards_across_the_trail_leave_a_lane_beside_them(world_factory) -> None:
+    """``lane_hazards`` lays some edge patches over the centre line; beside each a lane of
+    ``lane_m`` stays drivable. Switched off, the centre line is drivable all round."""
+    from flint_sim.demonstrator import side_room
+
+    lay = _layout(world_factory(edge_hazards=1.0, lane_hazards=1.0))
+    blocked = ~TRAV[lay.material_at(lay.trail.points)]
+    assert blocked.sum() >= 20, "no hazard across the centre line"
+    assert side_room(lay).sum(axis=1).min() >= 1.1 + 0.5  # the lane, and the verge beside it
+    off = _layout(world_factory(edge_hazards=1.0, lane_hazards=0.0))
+    assert TRAV[off.material_at(off.trail.points)].all()
+    with pytest.raises(ConfigError, match="lane_m"):
+        generate_layout(world_factory(lane_m=0.8), np.random.default_rng(0))

@@ -18,6 +18,9 @@ from flint_sim.terrain import TRAIL_SPACING_M, Layout
 
 WORLD_MARGIN_M = 2.0
 """Waypoints must stay this far inside the world's edge (the camera looks past them)."""
+LANE_KEEP_M = 0.7
+"""A trail route's waypoint closer than this to bad ground moves to the middle of its lane (the
+trail's drivable middle is at least this wide on each side where no hazard lies across it)."""
 
 
 class Route:
@@ -60,7 +63,8 @@ class Route:
 
 
 def trail_route(layout: Layout, start_xy: np.ndarray, cfg: RouteConfig) -> Route:
-    """The trail's centre line from the point nearest ``start_xy``, in the loop's direction."""
+    """The trail's centre line from the point nearest ``start_xy``, in the loop's direction
+    (through the lane where a hazard lies across it)."""
     if cfg.length_m <= 0 or cfg.spacing_m <= 0:
         raise ConfigError(
             f"route.length_m and route.spacing_m must be > 0, got {cfg.length_m}, {cfg.spacing_m}"
@@ -70,7 +74,23 @@ def trail_route(layout: Layout, start_xy: np.ndarray, cfg: RouteConfig) -> Route
     step = max(round(cfg.spacing_m / TRAIL_SPACING_M), 1)
     count = int(np.ceil(cfg.length_m / (step * TRAIL_SPACING_M)))
     idx = (start + step * np.arange(count + 1)) % len(trail.points)
-    return Route("trail", trail.points[idx])
+    return Route("trail", _in_lanes(layout, idx))
+
+
+def _in_lanes(layout: Layout, idx: np.ndarray) -> np.ndarray:
+    """Trail points ``idx``, each moved to the middle of the lane beside a hazard that lies
+    across or close beside the centre line there (``WorldConfig.lane_hazards``); elsewhere
+    the centre line."""
+    from flint_sim.demonstrator import side_room
+
+    trail = layout.trail
+    points = trail.points[idx].copy()
+    room = side_room(layout)[idx]
+    moved = room.min(axis=1) < LANE_KEEP_M  # a hazard at or close beside the centre line
+    tangent = trail.tangent(idx[moved])
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
+    points[moved] += normal * (0.5 * (room[moved, 0] - room[moved, 1]))[:, None]
+    return points
 
 
 def build_route(cfg: RouteConfig, layout: Layout, start_xy: np.ndarray) -> Route:

@@ -5,9 +5,10 @@ name: arid
 relief_m: 1.0
 ground: {short_grass: 0.25, tall_grass: 0.2, gravel: 0.55, sparse_grass: 0.2}
 ground_feature_m: 8.0
-puddles: 6
-mud_patches: 8
-rubble_patches: 16
+puddles: 9
+mud_patches: 12
+rubble_patches: 24
+tall_grass_patches: 15
 trees: 18
 bushes: 110
 rocks: 160

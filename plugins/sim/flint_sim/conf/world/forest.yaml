@@ -3,9 +3,10 @@
 # can be overridden (world.<field>=...).
 name: forest
 ground: {short_grass: 0.45, tall_grass: 0.3, gravel: 0.1, leaf_litter: 0.35, sparse_grass: 0.15}
-puddles: 22
-mud_patches: 26
-tall_grass_patches: 18
+puddles: 33
+mud_patches: 39
+tall_grass_patches: 27
+rubble_patches: 12
 trees: 230
 bushes: 140
 logs: 30

@@ -4,9 +4,10 @@
 name: meadow
 ground: {short_grass: 0.5, tall_grass: 0.45, gravel: 0.05, sparse_grass: 0.4}
 ground_feature_m: 14.0
-puddles: 16
-mud_patches: 12
-tall_grass_patches: 16
+puddles: 24
+mud_patches: 18
+tall_grass_patches: 24
+rubble_patches: 12
 trees: 45
 bushes: 90
 rocks: 20
