@@ -203,7 +203,7 @@ def _record(folder: Path, name: str, biome: str, seed: int, duration: float) -> 
 def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("logs")
     for name, seed in zip(GOOD, (31, 32, 33), strict=True):
-        _record(folder, name, name.split("_")[0], seed, 3.0)
+        _record(folder, name, name.split("_")[0], seed, 4.0)  # 2 s of frames with a 2 s future
     _record(folder, "short", "forest", 34, 1.5)
     (folder / "zz_corrupt").mkdir()
     (folder / "zz_corrupt" / "zz_corrupt.mcap").write_bytes(b"not an mcap file at all")
@@ -258,7 +258,7 @@ def test_ray_labels_in_chunks_are_the_local_bytes_and_bad_logs_fail_alone(
     cluster: Cluster, logs: Path, local: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "ray"
-    # in chunks of 12 frames (the 3 s logs have 30): the local run labels each run whole
+    # in chunks of 12 frames (the 4 s logs have 40): the local run labels each run whole
     assert _label(logs, out, *_on(cluster), "chunk_frames=12") == 1
     _assert_same_as_local(out, local)
     failed = json.loads((out / "summary.json").read_text())["failed"]
@@ -354,7 +354,7 @@ def test_scaling_tasks_per_second_on_one_and_two_workers(
         walls[name] = time.perf_counter() - t0
         _assert_same_as_local(out, local)
     with capsys.disabled():
-        print(f"\nscaling: {tasks} tasks ({len(GOOD)} 3 s logs + 2 bad), 2 shared cores")
+        print(f"\nscaling: {tasks} tasks ({len(GOOD)} 4 s logs + 2 bad), 2 shared cores")
         for name, wall in walls.items():
             print(f"  {name:<22} {wall:6.1f} s  {tasks / wall:5.2f} tasks/s")
         per_task = (walls["ray, 1 worker"] - walls["local"]) / tasks
