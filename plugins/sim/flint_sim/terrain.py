@@ -227,6 +227,7 @@ def _paint_patches(
     edge = np.zeros(material.shape, bool)
     across = np.zeros(material.shape, bool)
     lanes = np.zeros(material.shape, bool)
+    placed: list[tuple[int, float, float]] = []  # across patches: trail index, side, radius
     for cls in _hazard_kinds(cfg):
         i = int(rng.integers(0, len(trail.points)))
         radius = draw(rng, cfg.patch_radius_m)
@@ -236,6 +237,13 @@ def _paint_patches(
         # drawn only where across patches are asked for, so worlds without them stay as they were
         cross = at_edge and cfg.lane_hazards > 0 and rng.uniform() < cfg.lane_hazards
         cross = cross and 2 * trail.half_width[i] >= cfg.lane_m + LANE_SPARE_M
+        # never a slalom: no across patch near one whose lane is on the other side
+        cross = cross and not any(
+            o_side != side and _along(trail, i, o_i) < 1.4 * (radius + o_r) + 2 * LANE_RUNUP_M
+            for o_i, o_side, o_r in placed
+        )
+        if cross:
+            placed.append((i, side, radius))
         if cross:  # centred on the trail's hazard side, reaching over the centre line
             offset = trail.half_width[i] * rng.uniform(0.1, 0.6)
         elif at_edge:  # centred just outside the trail surface: it eats the verge and the side
@@ -252,6 +260,12 @@ def _paint_patches(
             _mark_lane(lanes, cfg, trail, nearest, i, -side, radius)
     # a lane stays open whatever else was painted on it: trail and verge repaint it
     return edge & ~lanes, across & ~lanes
+
+
+def _along(trail: Trail, i: int, j: int) -> float:
+    """Distance along the closed trail between points ``i`` and ``j`` (metres)."""
+    n = len(trail.points)
+    return abs((j - i + n // 2) % n - n // 2) * TRAIL_SPACING_M
 
 
 def _mark_lane(
