@@ -7,6 +7,9 @@ puddles: 33
 mud_patches: 39
 tall_grass_patches: 27
 rubble_patches: 12
+# no hazards across the trail here: between trees and 1.5x the hazards the driver found no way
+# round some (forest 1 stood for minutes beside one); meadow and arid keep the default share
+lane_hazards: 0.0
 trees: 230
 bushes: 140
 logs: 30
