@@ -164,4 +164,4 @@ def test_hazards_across_the_trail_leave_a_lane_beside_them(world_factory) -> Non
     off = _layout(world_factory(edge_hazards=1.0, lane_hazards=0.0))
     assert TRAV[off.material_at(off.trail.points)].all()
     with pytest.raises(ConfigError, match="lane_m"):
-        generate_layout(world_factory(lane_m=0.8), np.random.default_rng(0))
+        generate_layout(world_factory(lane_m=0.8, lane_hazards=0.5), np.random.default_rng(0))
