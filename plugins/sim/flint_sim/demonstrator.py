@@ -464,8 +464,15 @@ class Demonstrator:
             k = (i + np.arange(lo, hi)) % len(self.trail.points)
             tangent = self.trail.tangent(k)
             goal_yaws = np.arctan2(tangent[:, 1], tangent[:, 0])
-            # on the centre line, or the nearest the driver may keep to it (a hazard across it)
-            offset = np.array([np.clip(0.0, *self.offset_bounds(int(j))) for j in k])
+            # on the centre line, or where a hazard lies across it, the nearest the driver may
+            # keep to it in the lane beside
+            across = (self.room[k] < 0).any(axis=1)
+            offset = np.array(
+                [
+                    np.clip(0.0, *self.offset_bounds(int(j))) if a else 0.0
+                    for j, a in zip(k, across, strict=True)
+                ]
+            )
             goals = self.trail.points[k] + offset[:, None] * np.stack(
                 [-tangent[:, 1], tangent[:, 0]], axis=1
             )

@@ -50,7 +50,7 @@ def test_two_seeds_of_one_biome_paint_different_material_colours(layout) -> None
 
 def test_one_material_has_several_looks_within_a_world(world_factory) -> None:
     """Regions of one material differ in colour much more than with a single, fixed look (over
-    three layouts: one small world has only a few regions of each material)."""
+    six layouts: one small world has only a few regions of each material)."""
     world = world_factory()
     plain = {
         n: dataclasses.replace(
@@ -59,7 +59,7 @@ def test_one_material_has_several_looks_within_a_world(world_factory) -> None:
         for n, s in world.palette.items()
     }
     spreads: dict[str, list[float]] = {"looks": [], "plain": []}
-    for seed in range(3):
+    for seed in range(6):
         lay = generate_layout(world, np.random.default_rng(seed))
         for name, palette in (("looks", world.palette), ("plain", plain)):
             w = dataclasses.replace(world, palette=palette)
