@@ -466,7 +466,7 @@ class Demonstrator:
             goal_yaws = np.arctan2(tangent[:, 1], tangent[:, 0])
             # on the centre line, or where a hazard lies across it, the nearest the driver may
             # keep to it in the lane beside
-            across = (self.room[k] < 0).any(axis=1)
+            across = np.asarray((self.room[k] < 0).any(axis=1)).tolist()
             offset = np.array(
                 [
                     np.clip(0.0, *self.offset_bounds(int(j))) if a else 0.0
