@@ -11,6 +11,7 @@ is the square ``[-size/2, size/2]^2`` centred on the origin.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import cv2
 import numpy as np
@@ -262,10 +263,10 @@ def _paint_patches(
     return edge & ~lanes, across & ~lanes
 
 
-def _along(trail: Trail, i: int, j: int) -> float:
-    """Distance along the closed trail between points ``i`` and ``j`` (metres)."""
+def _along(trail: Trail, i: int, j: Any) -> Any:
+    """Distance along the closed trail between point ``i`` and point(s) ``j`` (metres)."""
     n = len(trail.points)
-    return abs((j - i + n // 2) % n - n // 2) * TRAIL_SPACING_M
+    return np.abs((j - i + n // 2) % n - n // 2) * TRAIL_SPACING_M
 
 
 def _mark_lane(
@@ -287,8 +288,7 @@ def _mark_lane(
     hi = ((trail.points[i] + reach + cfg.size_m / 2) / texel).astype(int).clip(0, m)
     iy, ix = np.mgrid[lo[1] : hi[1], lo[0] : hi[0]]
     k = nearest[iy, ix]
-    n = len(trail.points)
-    along = np.abs((k - i + n // 2) % n - n // 2) * TRAIL_SPACING_M
+    along = _along(trail, i, k)
     tangent = trail.tangent(k)
     normal = np.stack([-tangent[..., 1], tangent[..., 0]], axis=-1)
     xy = np.stack([ix, iy], axis=-1) * texel + texel / 2 - cfg.size_m / 2
