@@ -112,6 +112,8 @@ RECOVERY_DRIFT_M = 0.015
 planned anew from there)."""
 RECOVERY_TIMEOUT_S = 60.0
 """A manoeuvre not done by then is given up."""
+RECOVERY_LOOKAHEAD_S = 0.3
+"""A manoeuvre's stretch stops where the pose this far ahead would break its floor."""
 _TRAVERSABLE = lut("traversable") == TRAVERSABLE
 
 
@@ -202,9 +204,9 @@ class Demonstrator:
         self.trail = layout.trail
         self.room = side_room(layout)
         """(N, 2) drivable ground beside each trail point: metres to the left, to the right."""
-        self.planner = DetourPlanner(layout, obstacles, HALF_DIAGONAL_M, cfg.clearance_m)
-        self.rescue = self.planner.with_margin(HALF_DIAGONAL_M)
-        """Tighter grid (no clearance) to get back when the detour grid has no way."""
+        self.planner = DetourPlanner(
+            layout, obstacles, HALF_DIAGONAL_M + GUARD_MARGIN_M, HALF_DIAGONAL_M + cfg.clearance_m
+        )
         self.obstacle_xy = np.array([c for c, _ in obstacles], dtype=np.float64).reshape(-1, 2)
         self.obstacle_radius = np.array([r for _, r in obstacles], dtype=np.float64)
         """Obstacles' centres and radii (circles that may be larger than what collides: a
@@ -257,8 +259,8 @@ class Demonstrator:
     def _start_detour(self, xy: np.ndarray, i: int) -> None:
         """Plan a detour from ``xy`` (nearest trail point ``i``): from the first trail point
         ahead where the trail is wide enough to leave, through the first drivable waypoint to the
-        side (a random order of sides and distances; a leg that finds no way with the clearance
-        tried on the tight grid), back to the first such point about the drawn length on. When
+        side with the full clearance (a random order of sides and distances), back to the first
+        such point about the drawn length on. When
         nothing is reachable (hazards lining the trail, say) it tries again ``DETOUR_RETRY_S``
         later, not a whole drawn wait later."""
         self.next_detour = self.t + DETOUR_RETRY_S
@@ -287,7 +289,7 @@ class Demonstrator:
             if not self.planner.free(via):
                 continue
             waypoints = [xy, self.trail.points[anchor], via, self.trail.points[end]]
-            path = self.planner.plan(waypoints, fallback=self.rescue)
+            path = self.planner.plan(waypoints)
             if path is not None and len(path) > 4:
                 self.path, self.path_index = path, 0
                 self.detours += 1
@@ -296,27 +298,25 @@ class Demonstrator:
 
     def _free_trail_point(self, start: int) -> int | None:
         """The first trail point from index ``start`` on (within ``DETOUR_SEARCH_M``) where the
-        robot fits (the tight grid is free): a detour's legs along the trail may use that grid
-        where a hazard eating into the trail's side leaves no room for the clearance."""
+        robot fits: a detour's legs along the trail may squeeze by where a hazard eating into
+        the trail's side leaves no room for the clearance."""
         n = len(self.trail.points)
         for k in range(start, start + round(DETOUR_SEARCH_M / TRAIL_SPACING_M)):
-            if self.rescue.free(self.trail.points[k % n]):
+            if self.planner.fits(self.trail.points[k % n]):
                 return k % n
         return None
 
     def _rejoin(self, xy: np.ndarray, i: int) -> None:
         """Off the plan: a new path to the trail a few metres ahead (the first point there where
-        the robot fits), on the tighter grid if the detour grid has none (the trail-following
-        pursuit would cut across anything)."""
+        the robot fits; the trail-following pursuit would cut across anything)."""
         self.rejoins += 1
         self.path_index = 0
         metres = REJOIN_AHEAD_M + (REJOIN_BEHIND_M if self.held >= STANDING_TICKS else ())
         goals = [self._free_trail_point(i + round(m / TRAIL_SPACING_M)) for m in metres]
-        for planner in (self.planner, self.rescue):
-            for goal in dict.fromkeys(g for g in goals if g is not None):
-                self.path = planner.plan([xy, self.trail.points[goal]])
-                if self.path is not None:
-                    return
+        for goal in dict.fromkeys(g for g in goals if g is not None):
+            self.path = self.planner.plan([xy, self.trail.points[goal]])
+            if self.path is not None:
+                return
 
     def _path_step(self, xy: np.ndarray, yaw: float, v: float) -> float | None:
         """Yaw rate towards the detour path ahead; None (and the detour over) at its end."""
@@ -495,16 +495,13 @@ class Demonstrator:
     def _manoeuvre_step(self, xy: np.ndarray, yaw: float) -> Command:
         """The next command of the manoeuvre: turn on the spot to a stretch's heading, or drive
         (back) to its end holding the heading, at ``RECOVERY_MPS`` at most. Given up (and the robot
-        stands) where the footprint comes closer to bad ground than the manoeuvre's floor
-        allows, or when it takes longer than ``RECOVERY_TIMEOUT_S``; done, the driver goes on
+        stands) where the footprint comes (or would within ``RECOVERY_LOOKAHEAD_S``) closer to
+        bad ground than the manoeuvre's floor allows, or when it takes longer than ``RECOVERY_TIMEOUT_S``; done, the driver goes on
         from where the manoeuvre left it."""
         assert self.manoeuvre is not None
-        now = float(self._clearance_at(xy, yaw).min())
-        if now < self.manoeuvre_floor - RECOVERY_DRIFT_M or self.t > self.manoeuvre_until:
-            self.manoeuvre = None  # off what was planned: stand, and plan again soon
-            self.next_recovery = self.t + 0.5
-            self.v = 0.0
-            return Command(0.0, 0.0)
+        floor = self.manoeuvre_floor - RECOVERY_DRIFT_M
+        if self._clearance_at(xy, yaw).min() < floor or self.t > self.manoeuvre_until:
+            return self._drop_manoeuvre()
         while self.manoeuvre:
             move = self.manoeuvre[0]
             error = wrap_angle(move.yaw - yaw)
@@ -519,11 +516,23 @@ class Demonstrator:
                 )
                 if ahead > 0.02:
                     v = sign * float(np.clip(ahead, 0.1, RECOVERY_MPS))
+                    # a turn on the spot drifts, so the stretch may not run where it was
+                    # planned: stop short of where it would come under the floor
+                    step = v * RECOVERY_LOOKAHEAD_S * np.array([np.cos(yaw), np.sin(yaw)])
+                    if self._clearance_at(xy + step, yaw).min() < floor:
+                        return self._drop_manoeuvre()
                     return Command(v, float(np.clip(2.0 * error, -0.3, 0.3)))
             self.manoeuvre.pop(0)
         # done: the guard starts afresh from here
         self.manoeuvre = None
         self.standing, self.hemmed, self.v, self.offset = 0, False, 0.0, 0.0
+        return Command(0.0, 0.0)
+
+    def _drop_manoeuvre(self) -> Command:
+        """Off what was planned: stand, and plan again soon."""
+        self.manoeuvre = None
+        self.next_recovery = self.t + 0.5
+        self.v = 0.0
         return Command(0.0, 0.0)
 
     def _guarded(self, xy: np.ndarray, yaw: float, cmd: Command) -> Command:

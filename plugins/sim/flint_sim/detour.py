@@ -1,15 +1,18 @@
 """Planning the demonstrator's drives off the trail: minimum-cost paths over what a Husky may
 cross, with scikit-image's minimum-cost-path search (``skimage.graph.MCP_Geometric``).
 
-The world is rasterised once at ``CELL_M``: cells holding any non-traversable ground or an
-obstacle's footprint are blocked, then grown by the robot's half diagonal plus a clearance, so a
-path of the base's centre keeps the whole chassis on drivable ground. The trail's own surface
-costs more than open ground, so a detour really leaves the trail instead of hugging it.
+The world is rasterised once at ``CELL_M`` as each cell centre's distance to the nearest
+non-traversable texel or obstacle footprint (an exact distance transform at texel resolution,
+not a grown grid of whole cells). A cell closer than the lethal radius (the robot's half
+diagonal: some heading would touch) is never entered; between it and the full clearance a cell
+costs more the closer it is, like the inflation layer of a Nav2 costmap, so a path keeps its
+clearance where there is room and squeezes by only where there is none (along a narrow trail
+between hazards, say). The trail's own surface costs more than open ground, so a detour really
+leaves the trail instead of hugging it.
 """
 
 from __future__ import annotations
 
-import copy
 import itertools
 from collections.abc import Sequence
 
@@ -24,6 +27,9 @@ CELL_M = 0.2
 """Planning grid resolution."""
 TRAIL_COST = 4.0
 """Cost of a cell on the trail surface relative to open traversable ground (1)."""
+INFLATION_COST = 5.0
+"""Extra cost of a cell at the lethal radius, falling (squared) to none at the full clearance
+(the trail costs ``TRAIL_COST``: a detour still leaves it beside hazards and rocks)."""
 WINDOW_MARGIN_M = 12.0
 """A search covers the bounding box of its waypoints grown by this much."""
 _TRAVERSABLE = lut("traversable") == TRAVERSABLE
@@ -36,15 +42,22 @@ class DetourPlanner:
         self,
         layout: Layout,
         obstacles: Sequence[tuple[np.ndarray, float]],
-        robot_half_diagonal_m: float,
-        clearance_m: float,
+        lethal_m: float,
+        clear_m: float,
     ) -> None:
-        self.layout = layout
+        """``lethal_m``: a cell whose centre is closer than this to anything non-traversable is
+        never entered; ``clear_m``: from this distance on a cell costs no more than its ground."""
+        if not 0 < lethal_m <= clear_m:
+            raise ValueError(f"need 0 < lethal_m <= clear_m, got {lethal_m}, {clear_m}")
+        self.layout, self.lethal_m, self.clear_m = layout, lethal_m, clear_m
         self.n = max(1, round(layout.size_m / CELL_M))
         self.cell = layout.size_m / self.n
-        self.hard = self._blocked(obstacles)
-        """Cells the robot's footprint itself must not touch (ungrown)."""
-        self._trail = (
+        self.distance = self._distance(obstacles)
+        """(n, n) metres from each cell's centre to the nearest bad texel or obstacle."""
+        self.hard = self.distance < self.cell / 2
+        """Cells the robot's footprint itself must not touch."""
+        self.blocked = self.distance < lethal_m
+        self.trail_cells = trail = (
             cv2.resize(
                 (layout.trail_distance < layout.trail.half_width.max()).astype(np.float32),
                 (self.n, self.n),
@@ -52,31 +65,23 @@ class DetourPlanner:
             )
             > 0.5
         )
-        self._grow_by(robot_half_diagonal_m + clearance_m)
-
-    def _grow_by(self, margin_m: float) -> None:
-        """Blocked cells grown by ``margin_m`` and the search costs that follow from them."""
-        self.grow = int(np.ceil(margin_m / self.cell))
-        disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * self.grow + 1, 2 * self.grow + 1))
-        self.blocked = cv2.dilate(self.hard.astype(np.uint8), disk) > 0
-        self.costs = np.where(self._trail, TRAIL_COST, 1.0)
+        closeness = np.clip((clear_m - self.distance) / max(clear_m - lethal_m, 1e-9), 0.0, 1.0)
+        self.costs = np.where(trail, TRAIL_COST, 1.0) + INFLATION_COST * closeness**2
         self.costs[self.blocked] = np.inf
+        self.grow = int(np.ceil(lethal_m / self.cell))
 
-    def with_margin(self, margin_m: float) -> DetourPlanner:
-        """The same world grown by another margin (the rasterised world is shared, not redone)."""
-        other = copy.copy(self)
-        other._grow_by(margin_m)
-        return other
-
-    def _blocked(self, obstacles: Sequence[tuple[np.ndarray, float]]) -> np.ndarray:
-        """(n, n) bool: any non-traversable texel or obstacle footprint in the cell."""
-        bad = (~_TRAVERSABLE[self.layout.material]).astype(np.float32)
-        blocked = cv2.resize(bad, (self.n, self.n), interpolation=cv2.INTER_AREA) > 0
-        mask = blocked.astype(np.uint8)
+    def _distance(self, obstacles: Sequence[tuple[np.ndarray, float]]) -> np.ndarray:
+        layout = self.layout
+        free = _TRAVERSABLE[layout.material].astype(np.uint8)
         for xy, radius in obstacles:
-            c = self.cell_of(np.asarray(xy))
-            cv2.circle(mask, (int(c[1]), int(c[0])), int(np.ceil(radius / self.cell)), 1, -1)
-        return mask > 0
+            iy, ix = layout.texel_index(np.asarray(xy, float))
+            r = int(np.ceil(radius / layout.texel_m))
+            cv2.circle(free, (int(ix), int(iy)), r, 0, -1)
+        to_bad = np.asarray(cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE))
+        centres = (np.arange(self.n) + 0.5) * self.cell
+        idx = np.clip((centres / layout.texel_m).astype(int), 0, layout.texels - 1)
+        # from a texel's centre to a bad texel's edge, less the cell centre's offset in its texel
+        return ((to_bad[np.ix_(idx, idx)] - 0.5 - 0.71) * layout.texel_m).astype(np.float32)
 
     def cell_of(self, xy: np.ndarray) -> np.ndarray:
         """(row, col) of world ``xy`` (row along y, col along x), clipped to the grid."""
@@ -84,20 +89,21 @@ class DetourPlanner:
         return np.clip(ij[::-1], 0, self.n - 1)
 
     def free(self, xy: np.ndarray) -> bool:
+        """Whether ``xy`` has the full clearance."""
+        r, c = self.cell_of(xy)
+        return bool(self.distance[r, c] >= self.clear_m)
+
+    def fits(self, xy: np.ndarray) -> bool:
+        """Whether the robot may stand at ``xy`` (any heading)."""
         r, c = self.cell_of(xy)
         return not self.blocked[r, c]
 
-    def plan(
-        self, waypoints: Sequence[np.ndarray], fallback: DetourPlanner | None = None
-    ) -> np.ndarray | None:
+    def plan(self, waypoints: Sequence[np.ndarray]) -> np.ndarray | None:
         """(N, 2) world path through ``waypoints`` in order, spaced like the trail's points, or
-        None when a leg is blocked (or a waypoint lies on blocked ground) here and on the
-        ``fallback`` planner's grid (a tighter margin, for legs along a narrowed trail)."""
+        None when a leg is blocked (or a waypoint lies where the robot does not fit)."""
         legs: list[np.ndarray] = []
         for a, b in itertools.pairwise(waypoints):
             leg = self._leg(np.asarray(a), np.asarray(b))
-            if leg is None and fallback is not None:
-                leg = fallback._leg(np.asarray(a), np.asarray(b))
             if leg is None:
                 return None
             legs.append(leg if not legs else leg[1:])
@@ -121,12 +127,13 @@ class DetourPlanner:
 
 
 def _free_start(window: np.ndarray, start: np.ndarray, hard: np.ndarray, grow: int) -> None:
-    """Open the grown margin around the robot's own cell (it stands there, so it fits), but
-    never a cell its footprint must not touch: a robot near a hazard can still plan away."""
+    """Open the lethal margin around the robot's own cell (it stands there, so it fits) at the
+    highest cost, but never a cell its footprint must not touch: a robot near a hazard can
+    still plan away."""
     r0, c0 = np.maximum(start - grow, 0)
     r1, c1 = start + grow + 1
     near = window[r0:r1, c0:c1]
-    near[~np.isfinite(near) & ~hard[r0:r1, c0:c1]] = 1.0
+    near[~np.isfinite(near) & ~hard[r0:r1, c0:c1]] = TRAIL_COST + INFLATION_COST
 
 
 def _resample(path: np.ndarray, spacing: float) -> np.ndarray:
