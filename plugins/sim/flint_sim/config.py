@@ -205,7 +205,7 @@ class CameraConfig:
     height: int = 272
     hfov_deg: float = 80.0
     """Horizontal field of view; square pixels, principal point at the image centre."""
-    pitch_deg: float = 15.0
+    pitch_deg: float = 20.0
     """Downward pitch."""
     height_m: float = 0.8
     """Optical centre height above flat ground."""
@@ -217,7 +217,7 @@ class CameraConfig:
     height_range_m: list[float] = field(default_factory=lambda: [0.7, 0.95])
     """Per-log camera height drawn from [low, high] (recorded in ``T_base_camera``); empty:
     exactly ``height_m``. Varies the image row where a given distance appears."""
-    pitch_range_deg: list[float] = field(default_factory=lambda: [11.0, 19.0])
+    pitch_range_deg: list[float] = field(default_factory=lambda: [16.0, 24.0])
     """Per-log downward pitch drawn from [low, high]; empty: exactly ``pitch_deg``."""
     shadows: bool = True
     """Cast shadows of obstacles and of the robot on the ground, from the world's sun (the
