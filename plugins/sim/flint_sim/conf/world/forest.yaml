@@ -7,8 +7,9 @@ puddles: 33
 mud_patches: 39
 tall_grass_patches: 27
 rubble_patches: 12
-# no hazards across the trail here: between trees and 1.5x the hazards the driver found no way
-# round some (forest 1 stood for minutes beside one); meadow and arid keep the default share
+# no hazards across the trail here: with them the forest's layout baselines got worse, not better
+# (row-only 0.858 vs 0.824 on a 3-minute log: the patches laid across are no longer at the edges);
+# meadow and arid keep the default share
 lane_hazards: 0.0
 trees: 230
 bushes: 140
