@@ -20,6 +20,7 @@ from flint_sim.demonstrator import (
     rollout,
 )
 from flint_sim.ontology import C
+from flint_sim.recovery import Move
 from flint_sim.robot import FOOTPRINT_M
 from flint_sim.simulation import CmdSample, OdomSample, Simulation
 from flint_sim.terrain import Layout, Trail
@@ -382,3 +383,33 @@ def test_a_robot_stuck_at_a_narrow_gap_backs_up_turns_and_drives_through() -> No
     )
     assert driver.recoveries >= 1
     assert closest >= RECOVERY_FLOOR_M - layout.texel_m, closest
+
+
+@pytest.mark.parametrize("towards_mud", [True, False])
+def test_a_manoeuvre_stretch_stops_short_of_breaking_its_floor(towards_mud: bool) -> None:
+    """A skid-steer's turn on the spot drifts, so a manoeuvre's straight stretch may start
+    somewhere other than planned, heading for the mud: it stops (and is planned anew) while the
+    footprint is still above its floor, not once it is under it (a 600 s meadow drive put the
+    footprint 3 cm into a puddle that way); heading away it drives on."""
+    layout = _bend_with_mud()
+    driver = Demonstrator(layout, DriverConfig(), np.random.default_rng(0), 0.1)
+    to_mud = _MUD_CENTRE - _START
+    yaw = float(np.arctan2(to_mud[1], to_mud[0]))
+    heading = np.array([np.cos(yaw), np.sin(yaw)])
+    xy = _START.copy()
+    for _ in range(200):  # step towards the mud until the footprint is just clear of it
+        if _mud_gap((xy + 0.01 * heading)[None, :], np.array([yaw]))[0] < 0.08:
+            break
+        xy = xy + 0.01 * heading
+    if not towards_mud:  # the same footprint, the stretch heading the other way
+        yaw, heading = yaw + np.pi, -heading
+    now = float(driver._clearance_at(xy, yaw).min())
+    assert 0.0 < now < 0.12
+    goal = xy + 2.0 * heading
+    driver.manoeuvre = [Move("forward", float(goal[0]), float(goal[1]), yaw)]
+    driver.manoeuvre_floor, driver.manoeuvre_until = now, driver.t + 60.0
+    cmd = driver._manoeuvre_step(xy, yaw)
+    if towards_mud:
+        assert cmd == Command(0.0, 0.0) and driver.manoeuvre is None
+    else:
+        assert cmd.v > 0 and driver.manoeuvre is not None
