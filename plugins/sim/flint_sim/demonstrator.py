@@ -36,10 +36,6 @@ MAX_ACCEL = 0.8
 MAX_OMEGA = 1.0
 MAX_LATERAL_ACCEL = 0.6
 DETOUR_SPEED_MPS = 1.2
-BEND_AHEAD_M = 2.5
-"""On a detour the driver slows for the sharpest bend of its path this far ahead."""
-BEND_SPAN = 4
-"""A bend's curvature is its heading change over this many path points."""
 HALF_DIAGONAL_M = 0.5 * float(np.hypot(*FOOTPRINT_M))
 """Half the chassis diagonal: how far a corner reaches from the base when it turns."""
 REJOIN_AHEAD_M = (4.0, 8.0, 12.0, 2.0, 16.0)
@@ -327,9 +323,7 @@ class Demonstrator:
         assert self.path is not None
         window = self.path[self.path_index : self.path_index + 40]
         self.path_index += int(np.argmin(np.sum((window - xy) ** 2, axis=1)))
-        # short: pure pursuit cuts a bend by about lookahead² × curvature / 2, towards what
-        # the path bends round
-        lookahead = round(max(0.5, 0.3 + 0.4 * v) / TRAIL_SPACING_M)
+        lookahead = round(max(0.8, 0.5 + 0.6 * v) / TRAIL_SPACING_M)  # tight: bends are close
         if self.path_index + 2 >= len(self.path):
             self.path = None
             self.v = min(self.v, 0.6)  # back on the trail: settle onto it before speeding up
@@ -337,10 +331,8 @@ class Demonstrator:
         goal = self.path[min(self.path_index + lookahead, len(self.path) - 1)]
         d = goal - xy
         error = wrap_angle(float(np.arctan2(d[1], d[0])) - yaw)
-        # a skid-steer turns on the spot: slow down for a sharp turn instead of circling wide,
-        # and before a bend ahead, as on the trail (a path may pass close to what it avoids)
+        # a skid-steer turns on the spot: slow down for a sharp turn instead of circling wide
         self.v = min(self.v, max(0.1, DETOUR_SPEED_MPS * float(np.cos(min(abs(error), 1.45)))))
-        self.v = min(self.v, _bend_speed(self.path[self.path_index :]))
         return HEADING_GAIN * error
 
     def _draw_stop_wait(self) -> float:
@@ -707,19 +699,6 @@ class Demonstrator:
         """Beyond the trail surface (plus a metre): the trail pursuit must not start from here."""
         iy, ix = self.layout.texel_index(xy)
         return bool(self.layout.trail_distance[iy, ix] > self.trail.half_width.max() + 1.0)
-
-
-def _bend_speed(path: np.ndarray) -> float:
-    """Fastest speed (m/s) for the sharpest bend of ``path`` within ``BEND_AHEAD_M`` (its
-    heading change over ``BEND_SPAN`` points), at ``MAX_LATERAL_ACCEL``; never under 0.3."""
-    ahead = path[: round(BEND_AHEAD_M / TRAIL_SPACING_M) + BEND_SPAN + 1]
-    if len(ahead) <= BEND_SPAN + 1:
-        return np.inf
-    step = np.diff(ahead, axis=0)
-    heading = np.unwrap(np.arctan2(step[:, 1], step[:, 0]))
-    turn = np.abs(heading[BEND_SPAN:] - heading[:-BEND_SPAN])
-    curvature = float(turn.max()) / (BEND_SPAN * TRAIL_SPACING_M)
-    return max(0.3, float(np.sqrt(MAX_LATERAL_ACCEL / max(curvature, 1e-6))))
 
 
 def _pursuit(xy: np.ndarray, yaw: float, goal: np.ndarray, v: float) -> float:
