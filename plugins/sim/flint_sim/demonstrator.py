@@ -21,11 +21,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from flint_sim.config import DriverConfig
-from flint_sim.detour import DetourPlanner
+from flint_sim.detour import DetourPlanner, clearance_map
 from flint_sim.noise import draw
 from flint_sim.ontology import TRAVERSABLE, lut
 from flint_sim.recovery import Move, Recovery, wrap_angle
@@ -158,18 +157,6 @@ def footprint_outline(step_m: float = OUTLINE_STEP_M) -> np.ndarray:
 
 
 _OUTLINE = footprint_outline()
-
-
-def clearance_map(layout: Layout) -> np.ndarray:
-    """(M, M) float32 signed clearance (metres) of each texel from non-traversable ground:
-    about the distance from its centre to the nearest boundary between traversable and
-    non-traversable texels, positive on traversable ground and negative on the rest (the sign
-    is what :func:`on_traversable` says of a point in the texel)."""
-    free = _TRAVERSABLE[layout.material].astype(np.uint8)
-    to_bad = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    to_free = cv2.distanceTransform(1 - free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    signed = np.where(free > 0, np.asarray(to_bad) - 0.5, 0.5 - np.asarray(to_free))
-    return (signed * layout.texel_m).astype(np.float32)
 
 
 def rollout(
@@ -466,11 +453,11 @@ class Demonstrator:
             goal_yaws = np.arctan2(tangent[:, 1], tangent[:, 0])
             # on the centre line, or where a hazard lies across it, the nearest the driver may
             # keep to it in the lane beside
-            across = np.asarray((self.room[k] < 0).any(axis=1)).tolist()
+            across = np.asarray((self.room[k] < 0).any(axis=1), dtype=bool)
             offset = np.array(
                 [
-                    np.clip(0.0, *self.offset_bounds(int(j))) if a else 0.0
-                    for j, a in zip(k, across, strict=True)
+                    np.clip(0.0, *self.offset_bounds(int(j))) if across[n] else 0.0
+                    for n, j in enumerate(k)
                 ]
             )
             goals = self.trail.points[k] + offset[:, None] * np.stack(
@@ -496,8 +483,8 @@ class Demonstrator:
         """The next command of the manoeuvre: turn on the spot to a stretch's heading, or drive
         (back) to its end holding the heading, at ``RECOVERY_MPS`` at most. Given up (and the robot
         stands) where the footprint comes (or would within ``RECOVERY_LOOKAHEAD_S``) closer to
-        bad ground than the manoeuvre's floor allows, or when it takes longer than ``RECOVERY_TIMEOUT_S``; done, the driver goes on
-        from where the manoeuvre left it."""
+        bad ground than the manoeuvre's floor allows, or when it takes longer than
+        ``RECOVERY_TIMEOUT_S``; done, the driver goes on from where the manoeuvre left it."""
         assert self.manoeuvre is not None
         floor = self.manoeuvre_floor - RECOVERY_DRIFT_M
         if self._clearance_at(xy, yaw).min() < floor or self.t > self.manoeuvre_until:

@@ -57,7 +57,7 @@ class DetourPlanner:
         self.hard = self.distance < self.cell / 2
         """Cells the robot's footprint itself must not touch."""
         self.blocked = self.distance < lethal_m
-        self.trail_cells = trail = (
+        trail = (
             cv2.resize(
                 (layout.trail_distance < layout.trail.half_width.max()).astype(np.float32),
                 (self.n, self.n),
@@ -72,11 +72,7 @@ class DetourPlanner:
 
     def _distance(self, obstacles: Sequence[tuple[np.ndarray, float]]) -> np.ndarray:
         layout = self.layout
-        free = _TRAVERSABLE[layout.material].astype(np.uint8)
-        for xy, radius in obstacles:
-            iy, ix = layout.texel_index(np.asarray(xy, float))
-            r = int(np.ceil(radius / layout.texel_m))
-            cv2.circle(free, (int(ix), int(iy)), r, 0, -1)
+        free = _free_mask(layout, obstacles)
         to_bad = np.asarray(cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE))
         centres = (np.arange(self.n) + 0.5) * self.cell
         idx = np.clip((centres / layout.texel_m).astype(int), 0, layout.texels - 1)
@@ -124,6 +120,28 @@ class DetourPlanner:
             return None
         cells = np.asarray(mcp.traceback(tuple(cb - lo))) + lo
         return (cells[:, ::-1] + 0.5) * self.cell - self.layout.size_m / 2
+
+
+def clearance_map(layout: Layout, obstacles: Sequence[tuple[np.ndarray, float]] = ()) -> np.ndarray:
+    """(M, M) float32 signed clearance (metres) of each texel from non-traversable ground (and
+    the ``obstacles``' discs, where given): about the distance from its centre to the nearest
+    boundary between traversable and non-traversable texels, positive on traversable ground and
+    negative on the rest (the sign is what ``demonstrator.on_traversable`` says of a point in
+    the texel)."""
+    free = _free_mask(layout, obstacles)
+    to_bad = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    to_free = cv2.distanceTransform(1 - free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    signed = np.where(free > 0, np.asarray(to_bad) - 0.5, 0.5 - np.asarray(to_free))
+    return (signed * layout.texel_m).astype(np.float32)
+
+
+def _free_mask(layout: Layout, obstacles: Sequence[tuple[np.ndarray, float]]) -> np.ndarray:
+    """(M, M) uint8: 1 on traversable texels outside every obstacle's disc."""
+    free = _TRAVERSABLE[layout.material].astype(np.uint8)
+    for xy, radius in obstacles:
+        iy, ix = layout.texel_index(np.asarray(xy, float))
+        cv2.circle(free, (int(ix), int(iy)), int(np.ceil(radius / layout.texel_m)), 0, -1)
+    return free
 
 
 def _free_start(window: np.ndarray, start: np.ndarray, hard: np.ndarray, grow: int) -> None:

@@ -243,9 +243,8 @@ def _paint_patches(
             o_side != side and _along(trail, i, o_i) < 1.4 * (radius + o_r) + 2 * LANE_RUNUP_M
             for o_i, o_side, o_r in placed
         )
-        if cross:
-            placed.append((i, side, radius))
         if cross:  # centred on the trail's hazard side, reaching over the centre line
+            placed.append((i, side, radius))
             offset = trail.half_width[i] * rng.uniform(0.1, 0.6)
         elif at_edge:  # centred just outside the trail surface: it eats the verge and the side
             offset = trail.half_width[i] + 0.3 * radius + rng.uniform(0, cfg.trail.verge_m)

@@ -8,7 +8,7 @@ mud_patches: 39
 tall_grass_patches: 27
 rubble_patches: 12
 # no hazards across the trail here: with them the forest's layout baselines got worse, not better
-# (row-only 0.858 vs 0.824 on a 3-minute log: the patches laid across are no longer at the edges);
+# (the patches laid across are no longer at the edges; plugins/sim/README.md has the figures);
 # meadow and arid keep the default share
 lane_hazards: 0.0
 trees: 230
