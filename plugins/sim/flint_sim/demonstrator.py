@@ -113,6 +113,13 @@ RECOVERY_TIMEOUT_S = 60.0
 """A manoeuvre not done by then is given up."""
 RECOVERY_LOOKAHEAD_S = 0.3
 """A manoeuvre's stretch stops where the pose this far ahead would break its floor."""
+STALL_M = 0.3
+STALL_S = 12.0
+"""A robot that has not got ``STALL_M`` from where it was for this long (its drawn stops
+aside) is stuck whatever the guard's count of standing ticks says, and a manoeuvre is planned:
+the count restarts whenever the driver gives a detour up or plans a way back, and a 600 s arid
+drive (seed 1) stood 400 s beside a bush with the guard holding it, its way back replanned
+every 2 s and a manoeuvre never tried from where it could reach one."""
 _TRAVERSABLE = lut("traversable") == TRAVERSABLE
 
 
@@ -229,6 +236,11 @@ class Demonstrator:
         self.next_recovery = 0.0
         self.recoveries = 0
         """Manoeuvres planned out of a place where the guard made the robot stand."""
+        self.stall_xy: np.ndarray | None = None
+        self.stall_since = 0.0
+        """Where the robot was ``STALL_M`` from last, and since when (:data:`STALL_S`)."""
+        self.stalls = 0
+        """Manoeuvres planned because the robot had stalled (``STALL_S``)."""
         self.index: int | None = None
         self.offset = 0.0
         self.steer_noise = 0.0
@@ -406,9 +418,11 @@ class Demonstrator:
         self.index = i
         # on a detour the driver first gives it up and plans a way back; a manoeuvre after that
         patience = STANDING_TICKS if self.path is None else RECOVERY_DETOUR_TICKS
-        stuck = self.manoeuvre is None and self.standing >= patience
+        stalled = self._stalled(xy)
+        stuck = self.manoeuvre is None and (self.standing >= patience or stalled)
         if stuck and self.t >= self.next_recovery:
             self._plan_recovery(xy, yaw, i)
+            self.stalls += stalled and self.manoeuvre is not None
         if self.manoeuvre is not None:
             self.t += self.dt
             return self._manoeuvre_step(xy, yaw)
@@ -426,6 +440,14 @@ class Demonstrator:
             return Command(0.0, 0.0)
         return self._guarded(xy, yaw, Command(self.v, omega))
 
+    def _stalled(self, xy: np.ndarray) -> bool:
+        """Whether the robot has stayed within ``STALL_M`` of one place for ``STALL_S``, not
+        counting a stop the driver drew (it restarts the clock)."""
+        moved = self.stall_xy is None or float(np.linalg.norm(xy - self.stall_xy)) > STALL_M
+        if moved or self.t < self.stop_until:
+            self.stall_xy, self.stall_since = xy.copy(), self.t
+        return self.t - self.stall_since >= STALL_S
+
     def _plan_recovery(self, xy: np.ndarray, yaw: float, i: int) -> None:
         """A manoeuvre (:class:`flint_sim.recovery.Recovery`) from here to the detour's path or
         the trail ahead, aligned with it and clear by more than the guard's margin, through
@@ -433,6 +455,10 @@ class Demonstrator:
         ``RECOVERY_FLOOR_M``); none found: the guard goes on holding, and it looks again
         ``RECOVERY_RETRY_S`` later."""
         self.next_recovery = self.t + RECOVERY_RETRY_S
+        if self.path is None and self._off_trail(xy):
+            self._rejoin(xy, i)  # the trail is out of a manoeuvre's reach: aim at the way back
+            if self.path is None:
+                return
         if self.recovery is None:
             self.recovery = Recovery(
                 self.clearance_field(),

@@ -12,6 +12,7 @@ from flint_sim.demonstrator import (
     GUARD_MARGIN_M,
     GUARD_S,
     RECOVERY_FLOOR_M,
+    STALL_S,
     STANDING_TICKS,
     Command,
     Demonstrator,
@@ -413,3 +414,33 @@ def test_a_manoeuvre_stretch_stops_short_of_breaking_its_floor(towards_mud: bool
         assert cmd == Command(0.0, 0.0) and driver.manoeuvre is None
     else:
         assert cmd.v > 0 and driver.manoeuvre is not None
+
+
+@pytest.mark.parametrize("drawn_stop", [False, True])
+def test_a_robot_that_gets_nowhere_is_given_a_manoeuvre_whatever_the_guard_counts(
+    drawn_stop: bool,
+) -> None:
+    """The guard's count of standing ticks restarts whenever the driver gives a detour up or
+    plans a way back, so it can miss a robot that stays put (a 600 s arid drive stood 400 s
+    beside a bush that way). A robot that has not got anywhere for ``STALL_S`` gets a
+    manoeuvre planned however its commands went (here it is driving on as far as the guard
+    knows: its wheels are spinning); a stop the driver drew itself is no stall."""
+    layout = _gap_layout()
+    cfg = DriverConfig(detours_per_minute=0.0, stops_per_minute=0.0)
+    driver = Demonstrator(layout, cfg, np.random.default_rng(0), 0.1)
+    T = np.eye(4)
+    T[:2, 3] = [-4.0, 0.0]  # on the trail's centre line, heading along it, nothing near
+    if drawn_stop:
+        driver.stop_until = 1e9
+    ticks = 0
+    while driver.recoveries == 0 and ticks < 3 * STALL_S / 0.1:
+        cmd = driver.command(T)
+        ticks += 1
+        assert driver.standing < STANDING_TICKS
+    if drawn_stop:
+        assert driver.recoveries == 0 and cmd == Command(0.0, 0.0)
+        return
+    assert cmd.v > 0  # what it commanded while it got nowhere
+    assert driver.recoveries == 1 and driver.stalls == 1
+    assert STALL_S <= ticks * 0.1 <= STALL_S + 0.3, ticks
+    assert driver.manoeuvre  # the way on is being driven
