@@ -5,14 +5,18 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from flint import __version__
-from flint.config import compose_config
 from flint.core.errors import FlintError
 from flint.core.interrupts import signal_of, signals_interrupt
-from flint.core.registry import Registry
-from flint.help import command_help
+from flint.executor.ray import connect_early, release_early
 
+if TYPE_CHECKING:
+    from flint.core.registry import Registry
+
+# torch, the plugins and Hydra are imported by the command (:func:`_command`), after an
+# ``executor=ray`` command line has connected to its cluster (:func:`connect_early`)
 __all__ = ["command_help", "main", "match_command", "overview"]
 
 USAGE = "usage: flint <command> [key=value ...] [+group=option ...]   (flint <command> --help)"
@@ -52,6 +56,25 @@ def _main(args: list[str]) -> int:
     if args[:1] == ["--version"]:
         print(f"flint {__version__}")
         return 0
+    early = connect_early(args)  # executor=ray: the workers import while this process does
+    try:
+        return _command(args)
+    finally:
+        if early:
+            release_early()
+
+
+def command_help(registry: Registry, name: str) -> str:
+    """:func:`flint.help.command_help` (imported when asked for)."""
+    from flint.help import command_help as help_text
+
+    return help_text(registry, name)
+
+
+def _command(args: list[str]) -> int:
+    from flint.config import compose_config
+    from flint.core.registry import Registry
+
     registry = Registry.load()
     if not args or args[0] in ("-h", "--help", "help"):
         print(overview(registry))

@@ -11,7 +11,8 @@
 #                   workers at executor.niceness, 0 by default)
 # and, with BEFORE=<git revision>, standing and job on that revision's flint/ (unpacked with
 # `git archive` into the work folder, put first on PYTHONPATH) as standing_before and
-# job_before (that revision left Ray's niceness, 15, everywhere). Every run passes threads=1
+# job_before (that revision left Ray's niceness, 15, everywhere; BEFORE_VARIANTS names others,
+# e.g. standing_nice0_before: that revision on a cluster at niceness 0). Every run passes threads=1
 # (the driver's own fit on one thread, as local's).
 # Each figure is printed with the load average before and after it; every label shard of every
 # Ray run is compared byte for byte with the first local run; each round starts one variant
@@ -19,13 +20,13 @@
 # flint/executor/timeline.py) is kept as <workdir>/<run>-<round>.timeline, and its milestones
 # (seconds after the driver started) printed under the run's figure.
 #
-# Usage: [ROUNDS=3] [BEFORE=<rev>] [VARIANTS="local standing job"] bash scripts/ray_overhead.sh [workdir]
+# Usage: [ROUNDS=3] [BEFORE=<rev> [BEFORE_VARIANTS=...]] [VARIANTS="local standing job"] bash scripts/ray_overhead.sh [workdir]
 set -u
 W=${1:-/tmp/flint-ray-overhead}
 ROUNDS=${ROUNDS:-3}
 BEFORE=${BEFORE:-}
 VARIANTS=${VARIANTS:-local standing standing_nice0 job}
-[ -n "$BEFORE" ] && VARIANTS="$VARIANTS standing_before job_before"
+[ -n "$BEFORE" ] && VARIANTS="$VARIANTS ${BEFORE_VARIANTS:-standing_before job_before}"
 REPO=$(cd "$(dirname "$0")/.." && pwd)
 BIN=$REPO/.venv/bin
 export RAY_USAGE_STATS_ENABLED=0
@@ -73,7 +74,7 @@ run() { # run <variant> <round>
     local tl="$W/$name.timeline"
     rm -rf "$name" "$tl"
     if [[ $v == standing* ]]; then
-        start_cluster "$pp" "$tl" "$([ "$v" = standing_nice0 ] && echo 0 || echo 15)"
+        start_cluster "$pp" "$tl" "$([[ $v == standing_nice0* ]] && echo 0 || echo 15)"
         extra+=("executor.address=$HEAD:$PORT")
     fi
     local load0 t0 t1 rc

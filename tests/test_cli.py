@@ -197,3 +197,16 @@ def test_out_of_tree_plugin_registers_its_strategy_and_config_group(
     with AnyReader([out / "costmap_bag"]) as reader:
         topics = {c.topic: c.msgcount for c in reader.connections}
     assert topics["/flint/labels/example_corridor"] == 3
+
+
+def test_the_command_line_imports_no_torch_before_its_command_runs() -> None:
+    """``flint.cli`` (and ``flint``, ``flint.executor``) load without torch and the plugins,
+    so an ``executor=ray`` command line connects to its cluster before those imports."""
+    code = (
+        "import sys, flint, flint.cli, flint.executor; "
+        "print(sorted(m for m in ('torch', 'hydra', 'flint.core.registry') if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=120
+    ).stdout
+    assert out.strip() == "[]", out

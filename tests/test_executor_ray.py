@@ -400,6 +400,41 @@ def test_workers_build_the_job_before_its_first_task(
     assert any(e == WARM_UP for _, e in _marks(timeline)[first])
 
 
+def test_the_command_line_connects_and_preloads_the_workers_before_the_command(
+    cluster: Cluster, logs: Path, local: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Given executor=ray, ``flint`` connects to the cluster its overrides name before it
+    loads the plugins, and each task slot's worker imports FLINT meanwhile (a preload task);
+    the command takes that connection over (and closes it), with the same bytes as local."""
+    timeline = Path(cluster.env["FLINT_TIMELINE"])
+    timeline.write_text("")
+    monkeypatch.setenv("FLINT_TIMELINE", str(timeline))  # the driver (this process) marks too
+    assert _label(logs, tmp_path / "early", *_on(cluster)) == 1
+    _assert_same_as_local(tmp_path / "early", local)
+    assert not ray.is_initialized()
+    marks = _marks(timeline)
+    driver = [e for _, e in marks[os.getpid()]]
+    assert driver.index("driver: 2 preload task(s) submitted") < driver.index(
+        "driver: command starts"
+    ), driver
+    assert "driver: ray.init" not in driver[driver.index("driver: command starts") :], driver
+    preloaded = [
+        pid
+        for pid, events in marks.items()
+        if (events and "worker: preload done" in [e for _, e in events])
+    ]
+    assert len(preloaded) == 2, marks
+
+
+def test_an_early_connection_no_command_takes_over_is_dropped(
+    cluster: Cluster, logs: Path, tmp_path: Path
+) -> None:
+    """A command line that connected early but fails before its command runs (a misspelled
+    strategy) says why and leaves no connection behind."""
+    assert _label(logs, tmp_path / "bad", *_on(cluster), "strategy=[trajj]") == 2
+    assert not ray.is_initialized()
+
+
 def test_a_ray_started_for_the_job_runs_its_workers_at_the_local_priority(
     cluster: Cluster, logs: Path, local: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -1,6 +1,6 @@
 """The hooks a FLINT plugin implements, in the register-callback style.
 
-A plugin module defines any of these functions decorated with ``flint.core.hookspecs.hookimpl``
+A plugin module defines any of these functions decorated with ``flint.hookimpl``
 and calls ``register`` once per object it provides:
 
 - one hook per plugin kind, named in :data:`flint.core.kinds.KINDS` (``register_backbones``,
@@ -19,10 +19,10 @@ from typing import Any
 
 import pluggy
 
+from flint import hookimpl  # noqa: F401  (also importable from here, as before)
 from flint.core.kinds import KINDS, PluginKind
 
 hookspec = pluggy.HookspecMarker("flint")
-hookimpl = pluggy.HookimplMarker("flint")
 
 Register = Callable[[Any], None]
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from flint.assemble import build_config_for
 from flint.core.errors import ConfigError
 from flint.executor.base import Executor, Outcome, Task, Work, run_task
 from flint.executor.local import LocalExecutor, LocalOptions
@@ -40,6 +39,8 @@ EXECUTORS: dict[str, type[Executor]] = {"local": LocalExecutor, "ray": RayExecut
 
 def build_executor(node: Mapping[str, Any] | None, *, progress: bool = True) -> Executor:
     """The executor a command's ``executor`` config node selects (None: local)."""
+    from flint.assemble import build_config_for  # torch: not for the early connect
+
     name = str((node or {}).get("name", "local"))
     cls = EXECUTORS.get(name)
     if cls is None:

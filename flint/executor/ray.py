@@ -40,6 +40,10 @@ mark("flint.executor.ray imported")
 INSTALL = "pip install 'flint[ray]'"
 POLL_S = 0.5
 """How often the progress line is refreshed while tasks run."""
+PRELOAD_WAIT_S = 30.0
+"""How long :meth:`RayExecutor.prepare` waits for the early preloads (:func:`connect_early`)
+to end before it hands out the warm-ups (a worker busy preloading could otherwise take a task
+before its warm-up)."""
 IDLE_POLL_S = 5.0
 """How long the driver waits for a task to end when it shows no progress line (polling and
 asking the cluster for its resources twice a second cost the driver about 0.5 % of a core)."""
@@ -111,6 +115,14 @@ class RayExecutor(Executor):
 
     def __enter__(self) -> RayExecutor:
         ray, opts = self.ray, self.options
+        early = _EARLY.pop("options", None)
+        if ray.is_initialized() and early is not None:
+            if _same_cluster(early, opts):  # the command line connected before the imports
+                self._started = True
+                return self
+            _PRELOADS.clear()
+            ray.shutdown()  # the composed config asks for another cluster than the arguments
+            mark("driver: early connection dropped (another cluster)")
         if ray.is_initialized():
             return self
         if opts.address not in ("", "auto"):
@@ -132,6 +144,21 @@ class RayExecutor(Executor):
         log.info("ray: %s CPUs in the cluster", ray.cluster_resources().get("CPU", 0))
         return self
 
+    def preload(self) -> None:
+        """Have a worker per task slot import FLINT, its plugins and torch now (a task of
+        :func:`_preload`), while the driver still imports its own: a worker starts at the
+        connect, but would import all that only with its first task."""
+        slots = self._slots()
+        self._warming = [self._remote(_preload, retries=0).remote() for _ in range(slots)]
+        mark(f"driver: {slots} preload task(s) submitted")
+
+    def _slots(self, tasks: int = 0) -> int:
+        """Tasks the cluster runs at once (at most ``tasks``, 0: no limit)."""
+        slots = max(1, int(self.ray.cluster_resources().get("CPU", 0) // self.options.num_cpus))
+        for limit in (tasks, self.options.max_in_flight):
+            slots = min(slots, limit) if limit else slots
+        return slots
+
     def close(self) -> None:
         self._warming.clear()
         self._shipped = None
@@ -149,11 +176,13 @@ class RayExecutor(Executor):
         if not self.ray.is_initialized():
             self.__enter__()
         key, work_ref = self._ship(work)
-        slots = max(1, int(self.ray.cluster_resources().get("CPU", 0) // self.options.num_cpus))
-        for limit in (tasks, self.options.max_in_flight):
-            slots = min(slots, limit) if limit else slots
+        if _PRELOADS:  # the warm-ups on workers free for them, before any task can come first
+            self.ray.wait(_PRELOADS, num_returns=len(_PRELOADS), timeout=PRELOAD_WAIT_S)
+            _PRELOADS.clear()
+            mark("driver: preloads done")
+        slots = self._slots(tasks)
         warm_up = self._remote(_warm_up, retries=0)
-        self._warming = [warm_up.remote(key, work_ref, self._threads()) for _ in range(slots)]
+        self._warming += [warm_up.remote(key, work_ref, self._threads()) for _ in range(slots)]
         mark(f"driver: {slots} warm-up task(s) submitted")
 
     def map(
@@ -267,6 +296,18 @@ def _run_on_worker(key: str, work: Work, task: Task, threads: int) -> Outcome:
     return outcome
 
 
+def _preload() -> bool:
+    """The task of :meth:`RayExecutor.preload`: what any task of FLINT's needs imported."""
+    mark("worker: preload starts")
+    import torch  # noqa: F401
+
+    from flint.core.registry import Registry
+
+    Registry.load()
+    mark("worker: preload done")
+    return True
+
+
 def _warm_up(key: str, work: Work, threads: int) -> bool:
     """The warm-up of :meth:`RayExecutor.prepare`: this worker's live objects for ``work``,
     built ahead of its first task (a remote function of its own name, so a worker busy
@@ -303,6 +344,63 @@ class _Setup(Work):
 
     def run(self, state: Any, args: Any) -> Any:
         return self.work.setup()
+
+
+_EARLY: dict[str, RayOptions] = {}
+"""The options :func:`connect_early` connected with, until a command's executor takes the
+connection over (or :func:`release_early` drops it)."""
+_PRELOADS: list[Any] = []
+"""The early connection's preload tasks, until :meth:`RayExecutor.prepare` has waited for them."""
+_CLUSTER_KEYS = ("address", "local_cpus", "niceness")
+"""What of :class:`RayOptions` the connection itself depends on."""
+
+
+def _same_cluster(a: RayOptions, b: RayOptions) -> bool:
+    return all(getattr(a, k) == getattr(b, k) for k in _CLUSTER_KEYS)
+
+
+def connect_early(args: Sequence[str]) -> bool:
+    """Connect to the cluster that ``args`` (a command line's overrides) select with
+    ``executor=ray`` and preload FLINT on its workers, before the command imports torch and
+    its plugins (2-3 s): on a 2-core machine the workers' imports then run beside the driver's
+    instead of after them. Only from overrides on the command line (``executor.*``, plain
+    values); anything else, or anything that does not parse, connects later as before, and a
+    composed config that asks for another cluster reconnects (:meth:`RayExecutor.__enter__`).
+    Whether it connected."""
+    if "executor=ray" not in args or {"-h", "--help"} & set(args):
+        return False
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        return False  # the command's own connect says how to install it
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    dotlist = [a.removeprefix("executor.") for a in args if a.startswith("executor.")]
+    try:
+        node = OmegaConf.merge(OmegaConf.structured(RayOptions), OmegaConf.from_dotlist(dotlist))
+        options = OmegaConf.to_object(node)
+        assert isinstance(options, RayOptions)
+        executor = RayExecutor(options, progress=False)
+        if executor.ray.is_initialized():
+            return False
+        executor.__enter__()
+    except (OmegaConfBaseException, ValueError, ConfigError) as exc:
+        log.debug("no early connect: %s", exc)
+        return False
+    executor.preload()
+    _EARLY["options"] = options
+    _PRELOADS.extend(executor._warming)
+    return True
+
+
+def release_early() -> None:
+    """Drop an early connection no command took over (its command failed before it ran)."""
+    _PRELOADS.clear()
+    if _EARLY.pop("options", None) is not None:
+        import ray
+
+        ray.shutdown()
 
 
 def _check_reachable(address: str) -> None:

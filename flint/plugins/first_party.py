@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from flint.core.hookspecs import hookimpl
+from flint import hookimpl
 
 FIRST_PARTY: dict[str, tuple[str, str]] = {
     "traj": ("flint-traj", "plugins/traj"),
