@@ -30,7 +30,7 @@ BAD: list[tuple[list[str], str]] = [
     (["run", "BAG", "+head=mlp"], "checkpoint"),
     (["run", "BAG", "+head=mlp", "head.mlp.checkpoint=/nonexistent.safetensors"], "no head"),
     (["run", "BAG", "+head=mlp", "head.mlp.checkpoint=FILE"], "not a safetensors file"),
-    (["run", "BAG", "CKPT", "head_precision=fp16"], "fp32, bf16, auto"),
+    (["run", "BAG", "CKPT", "head_precision=fp16"], "fp32, bf16, int8, auto"),
     (["run", "BAG", "CKPT", "batch_size=abc"], "batch_size"),
     (["run", "BAG", "CKPT", "head.mlp.nosuch=1"], "nosuch"),
     (["run", "BAG", "CKPT", "costmap.resolution=-1"], "costmap extent"),
@@ -49,7 +49,7 @@ BAD: list[tuple[list[str], str]] = [
     (["run", "BAG", "CKPT", "sink.mcap.overlay_width=-5"], "overlay_width"),
     (["bench", "runtime=[nosuch]"], "unknown backbone runtime 'nosuch'"),
     (["bench", "repeats=0"], "repeats"),
-    (["bench", "head_precision=fp16"], "fp32, bf16, auto"),
+    (["bench", "head_precision=fp16"], "fp32, bf16, int8, auto"),
     (["bench", "backbone.input_size=[500,500]"], "multiples of 16"),
     (["bench", "backbone=dinov3_vits16"], "weights"),
 ]

@@ -135,8 +135,39 @@ def test_bf16_bank_stays_close_to_fp32() -> None:
         assert (bf16[name] - fp32[name]).abs().max() < 0.01
 
 
+@pytest.mark.parametrize("precision", ["fp32", "int8"])
+def test_a_bank_gives_the_same_after_frames_of_another_shape(precision: str) -> None:
+    """The work tensors a bank keeps between calls are remade for a new grid or batch, and
+    nothing of one call leaks into the next."""
+    heads = _heads(3, dim=64)
+    a, b = torch.randn(1, 64, 8, 8), torch.randn(2, 64, 5, 7)
+    bank = HeadBank(heads, precision=precision)
+    first = bank.logits(a)
+    other = bank.logits(b)
+    again = bank.logits(a)
+    fresh = HeadBank(heads, precision=precision).logits(b)
+    for name in heads:
+        assert torch.equal(first[name], again[name])
+        assert torch.equal(other[name], fresh[name])
+        assert other[name].shape == (2, 5, 7)
+
+
+def test_int8_bank_stays_close_to_fp32() -> None:
+    """int8 heads (per-channel weights, per-patch features, the bias in the multiply) follow
+    fp32 within a few hundredths of probability, frame by frame of a batch."""
+    heads = _heads(4, dim=64)
+    feats = torch.randn(2, 64, 8, 8) * 3.0
+    fp32 = HeadBank(heads).probabilities(feats)
+    int8 = HeadBank(heads, precision="int8").probabilities(feats)
+    for name in heads:
+        assert int8[name].dtype == torch.float32 and int8[name].shape == (2, 8, 8)
+        error = (int8[name] - fp32[name]).abs()
+        assert error.max() < 0.03 and error.mean() < 0.005, (error.max(), error.mean())
+        assert not torch.equal(int8[name], fp32[name])  # it did run in int8
+
+
 def test_unknown_head_precision() -> None:
-    with pytest.raises(ConfigError, match="one of fp32, bf16, auto"):
+    with pytest.raises(ConfigError, match="one of fp32, bf16, int8, auto"):
         HeadBank(_heads(1), precision="fp16")
 
 

@@ -40,7 +40,7 @@ class BenchOptions:
     heads: int = 4
     """Random MLP heads (D -> 512 -> 1) on the shared backbone pass; timing only."""
     head_precision: str = "auto"
-    """Precision of the fused heads, as ``flint run head_precision=`` (fp32, bf16, auto)."""
+    """Precision of the fused heads, as ``flint run head_precision=`` (fp32, bf16, int8, auto)."""
     resolution: list[int] = field(default_factory=list)
     """Backbone input [H, W] or [S] (square); empty = the backbone config's input_size."""
     batch: int = 1

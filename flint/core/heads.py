@@ -19,7 +19,10 @@ from flint.core.interfaces import Backbone, Head
 HIDDEN_DIM = 512
 
 #: Head precisions of :class:`HeadBank` (and ``flint run head_precision=``).
-PRECISIONS = ("fp32", "bf16", "auto")
+PRECISIONS = ("fp32", "bf16", "int8", "auto")
+INT8_PAD = 8
+"""int8 heads multiply features padded by this many columns: a constant 1 (the first layer's
+bias rides in the multiply) and zeros (``torch._int_mm`` wants inner sizes in multiples of 8)."""
 
 
 class TraversabilityMLP(nn.Module):
@@ -66,9 +69,14 @@ class HeadBank:
 
     ``precision``: ``"fp32"``; ``"bf16"`` (the fused heads in bfloat16 with fp32 outputs: on CPUs
     with AMX or AVX512-BF16 2.5-3x faster, probabilities within ~0.002 of fp32, see
-    docs/speed.md; much slower on CPUs without bf16 units); or ``"auto"``: bf16 where
-    :func:`bf16_is_fast` finds bf16 units on this CPU, else fp32. ``self.precision`` is the one
-    used.
+    docs/speed.md; much slower on CPUs without bf16 units); ``"int8"`` (the first layer as an
+    int8 x int8 -> int32 multiply, ``torch._int_mm``: weights per output channel, each patch's
+    features per patch, symmetric, the bias inside the multiply; the second layer in fp32 on the
+    exact int32 sums, with the scales folded into its weights: on CPUs with int8 dot-product
+    units, VNNI or AMX, about twice as fast as fp32, but probabilities up to ~0.06 from fp32's
+    on trained heads and real features, so only when asked for: docs/speed.md); or
+    ``"auto"``: bf16 where :func:`bf16_is_fast` finds bf16 units on this CPU, else fp32.
+    ``self.precision`` is the one used.
     """
 
     def __init__(self, heads: Mapping[str, Head], *, precision: str = "fp32") -> None:
@@ -78,6 +86,8 @@ class HeadBank:
         self._fused_names = list(mlps)
         self._others = [n for n in self.heads if n not in mlps]
         self._w1 = self._b1 = self._w2 = self._b2 = torch.empty(0)
+        self._buffers: dict[str, torch.Tensor] = {}
+        """Work tensors kept from call to call (:meth:`_buffer`)."""
         if mlps:
             self._stack([m.mlp for m in mlps.values()])
         else:
@@ -91,6 +101,19 @@ class HeadBank:
             self._b1 = torch.cat([m.fc1.bias for m in mlps]).detach().to(dtype)
             self._w2 = torch.stack([m.fc2.weight[0] for m in mlps]).detach().to(dtype)  # (N, K)
             self._b2 = torch.cat([m.fc2.bias for m in mlps]).detach().float()
+            if self.precision == "int8":
+                self._quantise()
+
+    def _quantise(self) -> None:
+        """int8 first layer: [W1 | b1 | 0] per output channel, symmetric; its scales go into
+        the second layer's weights (ReLU commutes with a positive scale)."""
+        nk = self._w1.shape[0]
+        pad = torch.zeros(nk, INT8_PAD - 1)
+        wide = torch.cat([self._w1, self._b1[:, None], pad], dim=1)  # (N*K, D + pad)
+        scale = wide.abs().amax(dim=1).clamp_min(torch.finfo(torch.float32).tiny) / 127.0
+        q = torch.round(wide / scale[:, None]).clamp(-127, 127).to(torch.int8)
+        self._w1 = q.contiguous()  # (N*K, D + pad): the A of torch._int_mm
+        self._w2 = (self._w2 * scale.view(self._w2.shape)).contiguous()
 
     def logits(self, features: torch.Tensor) -> dict[str, torch.Tensor]:
         """Logits ``(B, h, w)`` per head name for features ``(B, D, h, w)``."""
@@ -107,13 +130,49 @@ class HeadBank:
         return {name: torch.sigmoid(lg) for name, lg in self.logits(features).items()}
 
     def _fused(self, features: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Every fused head's logits, computed feature-major: ``W1 @ X`` with X the ``(D, B·h·w)``
+        features as the backbone lays them out (a view for one frame: no transposing copy),
+        then the second layers as one batched matrix-vector product over the patches."""
         b, d, h, w = features.shape
         n, k = self._w2.shape
-        x = features.permute(0, 2, 3, 1).reshape(-1, d).to(self._w1.dtype)
-        hidden = torch.relu(torch.addmm(self._b1, x, self._w1.t())).view(-1, n, k)
-        logits = torch.einsum("pnk,nk->pn", hidden, self._w2).float() + self._b2
-        per_head = logits.t().reshape(n, b, h, w)
+        cols = b * h * w
+        x = features.transpose(0, 1).reshape(d, cols)
+        if self.precision == "int8":
+            hidden, scale = self._hidden_int8(x)
+        else:
+            hidden = self._buffer("hidden", (n * k, cols), self._w1.dtype)
+            torch.addmm(self._b1[:, None], self._w1, x.to(self._w1.dtype), out=hidden).relu_()
+        logits = torch.bmm(self._w2.view(n, 1, k), hidden.view(n, k, cols)).view(n, cols).float()
+        if self.precision == "int8":
+            logits *= scale
+        per_head = (logits + self._b2[:, None]).view(n, b, h, w)
         return {name: per_head[i] for i, name in enumerate(self._fused_names)}
+
+    def _hidden_int8(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The first layer's ReLU'd int32 sums as fp32 ``(N*K, cols)`` and each patch's scale
+        ``(1, cols)`` (the weights' scales are in the second layer): the features quantised per
+        patch (a column here), with the constant-1 bias row and the zero rows below them."""
+        d, cols = x.shape
+        wide = self._buffer("wide", (d + INT8_PAD, cols), torch.float32)
+        if wide[d, 0] != 1.0:  # a new buffer: the bias row, the padding zeros
+            wide[d:].zero_()
+            wide[d] = 1.0
+        wide[:d].copy_(x)
+        scale = wide.abs().amax(dim=0, keepdim=True).div_(127.0)  # >= 1/127: the bias row
+        q = torch.round(wide / scale).to(torch.int8)  # |q| <= 127 by the scale
+        sums = self._buffer("sums", (self._w1.shape[0], cols), torch.int32)
+        torch._int_mm(self._w1, q, out=sums).clamp_min_(0)  # ReLU on the exact sums
+        hidden = self._buffer("hidden", sums.shape, torch.float32)
+        return hidden.copy_(sums), scale
+
+    def _buffer(self, name: str, shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
+        """A kept work tensor (fresh multi-megabyte tensors every frame were slower:
+        docs/speed.md, fifth pass); made anew when the shape or type changes. Its contents are
+        whatever the last call left."""
+        kept = self._buffers.get(name)
+        if kept is None or tuple(kept.shape) != tuple(shape) or kept.dtype != dtype:
+            kept = self._buffers[name] = torch.empty(shape, dtype=dtype)
+        return kept
 
 
 def _fusable(mlps: dict[str, MLPHead]) -> dict[str, MLPHead]:

@@ -43,8 +43,9 @@ class RunOptions:
     """Stop after this many frames (0 = all)."""
     head_precision: str = "auto"
     """Precision of the fused MLP heads: fp32; bf16 (2.5-3x faster on CPUs with AMX or
-    AVX512-BF16, probabilities within ~0.002; much slower elsewhere); auto = bf16 where this
-    CPU has those bf16 units, else fp32. See docs/speed.md."""
+    AVX512-BF16, probabilities within ~0.002; much slower elsewhere); int8 (about 2x faster
+    on CPUs with VNNI or AMX, probabilities up to ~0.06 from fp32's: opt-in); auto = bf16
+    where this CPU has those bf16 units, else fp32. See docs/speed.md."""
     prefetch: int = -1
     """Decode and preprocess this many frames ahead on another thread (replay only; 0 = off;
     -1 = auto: 2 when the overlap is on, else off)."""
