@@ -40,10 +40,11 @@ mark("flint.executor.ray imported")
 INSTALL = "pip install 'flint[ray]'"
 POLL_S = 0.5
 """How often the progress line is refreshed while tasks run."""
-PRELOAD_WAIT_S = 30.0
-"""How long :meth:`RayExecutor.prepare` waits for the early preloads (:func:`connect_early`)
-to end before it hands out the warm-ups (a worker busy preloading could otherwise take a task
-before its warm-up)."""
+PRELOAD_WAIT_S = 10.0
+"""How long :meth:`RayExecutor.prepare` waits at most for the early preloads
+(:func:`connect_early`, about 2.5 s of imports on a 2-core machine) to end before it hands out
+the warm-ups (a worker busy preloading could otherwise take a task before its warm-up); a
+cluster with no CPUs yet (its workers still joining) holds the driver no longer than this."""
 IDLE_POLL_S = 5.0
 """How long the driver waits for a task to end when it shows no progress line (polling and
 asking the cluster for its resources twice a second cost the driver about 0.5 % of a core)."""
