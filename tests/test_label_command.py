@@ -121,7 +121,7 @@ def test_a_strategy_returning_the_wrong_shape_is_named_and_nothing_written_is_lo
     assert _label(bag, out, "strategy=[traj]") == 0
     traj_shard = (out / "labels" / "traj" / f"{bag.path.name}.safetensors").read_bytes()
     load = Registry.load
-    monkeypatch.setattr(cli.Registry, "load", lambda: load(extra=[("wrong", _Plugin())]))
+    monkeypatch.setattr(Registry, "load", lambda: load(extra=[("wrong", _Plugin())]))
     assert _label(bag, out, "strategy=[traj,wrong_shape]") == 1
     msg = _summary(out)["failed"][bag.path.name]
     assert "'wrong_shape' returned labels of shape (5, 4) for a (4, 4) patch grid" in msg

@@ -17,12 +17,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-import pluggy
-
-from flint import hookimpl  # noqa: F401  (also importable from here, as before)
 from flint.core.kinds import KINDS, PluginKind
+from flint.core.markers import hookimpl, hookspec
 
-hookspec = pluggy.HookspecMarker("flint")
+__all__ = ["FlintHookspecs", "Register", "hookimpl", "hookspec"]
 
 Register = Callable[[Any], None]
 
