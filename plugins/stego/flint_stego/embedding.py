@@ -7,6 +7,7 @@ k-means on whatever vectors it returns, so both methods share the probe and the 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
@@ -27,6 +28,11 @@ class Embedding(ABC):
     def directions(self, points: torch.Tensor) -> torch.Tensor:
         """Vectors ``(M, C)`` of patch features ``(M, D)`` whose directions are the embedding
         (not normalised: cosine k-means assigns by direction alone)."""
+
+    def scorer(self, centroids: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        """Scores ``(M, k)`` of patch features ``(M, D)`` against unit ``centroids`` ``(k, C)``
+        (their dot products with :meth:`directions`): a patch's cluster is its best score."""
+        return lambda points: self.directions(points) @ centroids.T
 
     def embed(self, points: torch.Tensor) -> torch.Tensor:
         """Unit vectors ``(M, C)`` of patch features ``(M, D)``."""
@@ -81,6 +87,11 @@ class StegoEmbedding(Embedding):
         if self._folded is None:
             raise ConfigError("the stego head is not trained: call fit() or load_state() first")
         return self._folded(points)
+
+    def scorer(self, centroids: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        if self._folded is None:
+            raise ConfigError("the stego head is not trained: call fit() or load_state() first")
+        return self._folded.scoring(centroids)  # the centroids folded into the head
 
     def state(self) -> dict[str, torch.Tensor]:
         if self.head is None:

@@ -62,6 +62,18 @@ class FoldedHead:
     w_out: torch.Tensor
     """(H, C)"""
 
+    def scoring(self, centroids: torch.Tensor) -> FoldedHead:
+        """This head followed by the dot products with ``centroids`` ``(k, C)``, folded into its
+        two matrix products (everything after the ReLU is linear): its outputs are the ``(M, k)``
+        scores the clusters are assigned by, at fewer multiply-adds than codes then scores
+        (D x (k + H) + H x k instead of D x (C + H) + H x C + C x k)."""
+        c = self.w_out.shape[1]
+        t = centroids.T.float()  # (C, k)
+        with torch.no_grad():
+            w_in = torch.cat([self.w_in[:, :c] @ t, self.w_in[:, c:]], dim=1).contiguous()
+            b_in = torch.cat([self.b_in[:c] @ t, self.b_in[c:]])
+            return FoldedHead(w_in, b_in, (self.w_out @ t).contiguous())
+
     def __call__(self, feats: torch.Tensor) -> torch.Tensor:
         """Codes ``(M, C)`` of raw features ``(M, D)`` (any strides), not normalised."""
         with torch.inference_mode():

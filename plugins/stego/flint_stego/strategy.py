@@ -9,6 +9,8 @@ of the surface it drove on.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 
@@ -19,7 +21,7 @@ from flint.core.threads import torch_threads
 from flint.core.types import Frame, PatchLabels
 from flint_stego.config import StegoConfig, fingerprint, read_fingerprint
 from flint_stego.embedding import EMBEDDINGS, Embedding
-from flint_stego.kmeans import assign, spherical_kmeans
+from flint_stego.kmeans import spherical_kmeans
 from flint_stego.propagate import patch_share, propagate
 
 
@@ -37,6 +39,8 @@ class StegoStrategy(LabelStrategy):
         self.config: StegoConfig
         self.embedding: Embedding = EMBEDDINGS[self.config.method](self.config)
         self.centroids: torch.Tensor | None = None
+        self._scores: Callable[[torch.Tensor], torch.Tensor] | None = None
+        """The embedding's scorer against the centroids (:meth:`Embedding.scorer`)."""
         self.feature_dim: int | None = None
         self._horizon: dict[tuple[bytes, int, int, bytes, tuple[int, int]], np.ndarray] = {}
         self._hood: tuple[np.ndarray, tuple[int, int], np.ndarray] | None = None
@@ -65,6 +69,7 @@ class StegoStrategy(LabelStrategy):
         self.centroids = spherical_kmeans(
             points, self.config.clusters, generator, iterations=self.config.kmeans_iterations
         )
+        self._scores = self.embedding.scorer(self.centroids)
         self.feature_dim = int(features.shape[1])
 
     def state(self) -> dict[str, torch.Tensor]:
@@ -96,11 +101,12 @@ class StegoStrategy(LabelStrategy):
             )
         self.embedding.load_state(state, feature_dim)
         self.centroids = state["centroids"].float().clone()
+        self._scores = self.embedding.scorer(self.centroids)
         self.feature_dim = feature_dim
 
     def clusters(self, features: torch.Tensor) -> np.ndarray:
         """(h, w) int64: the cluster of every patch of one frame's features ``(1, D, h, w)``."""
-        if self.centroids is None or self.feature_dim is None:
+        if self._scores is None or self.feature_dim is None:
             raise ConfigError(
                 "the stego strategy is not fitted: call fit() on a sample of the dataset's "
                 "feature grids, or load_state() with a saved state"
@@ -112,7 +118,7 @@ class StegoStrategy(LabelStrategy):
             )
         _, d, h, w = features.shape
         points = features[0].reshape(d, h * w).T.float()  # a transposed view, no copy
-        return assign(self.embedding.directions(points), self.centroids).reshape(h, w).numpy()
+        return self._scores(points).argmax(dim=1).reshape(h, w).numpy()
 
     def label(self, sample: LabelSample) -> PatchLabels:
         """1 on the clusters the corridor drove over, 0 on the sky's, -1 elsewhere."""
