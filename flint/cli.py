@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
 # torch, the plugins and Hydra are imported by the command (:func:`_command`), after an
 # ``executor=ray`` command line has connected to its cluster (:func:`connect_early`)
-__all__ = ["command_help", "main", "match_command", "overview"]
+__all__ = ["main", "match_command", "overview"]
 
 USAGE = "usage: flint <command> [key=value ...] [+group=option ...]   (flint <command> --help)"
 
@@ -64,16 +64,10 @@ def _main(args: list[str]) -> int:
             release_early()
 
 
-def command_help(registry: Registry, name: str) -> str:
-    """:func:`flint.help.command_help` (imported when asked for)."""
-    from flint.help import command_help as help_text
-
-    return help_text(registry, name)
-
-
 def _command(args: list[str]) -> int:
     from flint.config import compose_config
     from flint.core.registry import Registry
+    from flint.help import command_help
 
     registry = Registry.load()
     if not args or args[0] in ("-h", "--help", "help"):

@@ -137,26 +137,28 @@ class HeadBank:
         n, k = self._w2.shape
         cols = b * h * w
         x = features.transpose(0, 1).reshape(d, cols)
+        scale: torch.Tensor | None = None  # int8: each patch's, folded out of the first layer
         if self.precision == "int8":
             hidden, scale = self._hidden_int8(x)
         else:
-            hidden = self._buffer("hidden", (n * k, cols), self._w1.dtype)
-            torch.addmm(self._b1[:, None], self._w1, x.to(self._w1.dtype), out=hidden).relu_()
+            hidden = self._hidden(x)
         logits = torch.bmm(self._w2.view(n, 1, k), hidden.view(n, k, cols)).view(n, cols).float()
-        if self.precision == "int8":
+        if scale is not None:
             logits *= scale
         per_head = (logits + self._b2[:, None]).view(n, b, h, w)
         return {name: per_head[i] for i, name in enumerate(self._fused_names)}
+
+    def _hidden(self, x: torch.Tensor) -> torch.Tensor:
+        """The first layer's ReLU'd outputs ``(N*K, cols)`` in fp32 or bf16."""
+        hidden = self._buffer("hidden", (self._w1.shape[0], x.shape[1]), self._w1.dtype)
+        return torch.addmm(self._b1[:, None], self._w1, x.to(self._w1.dtype), out=hidden).relu_()
 
     def _hidden_int8(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The first layer's ReLU'd int32 sums as fp32 ``(N*K, cols)`` and each patch's scale
         ``(1, cols)`` (the weights' scales are in the second layer): the features quantised per
         patch (a column here), with the constant-1 bias row and the zero rows below them."""
         d, cols = x.shape
-        wide = self._buffer("wide", (d + INT8_PAD, cols), torch.float32)
-        if wide[d, 0] != 1.0:  # a new buffer: the bias row, the padding zeros
-            wide[d:].zero_()
-            wide[d] = 1.0
+        wide = self._buffer("wide", (d + INT8_PAD, cols), torch.float32, bias_row=d)
         wide[:d].copy_(x)
         scale = wide.abs().amax(dim=0, keepdim=True).div_(127.0)  # >= 1/127: the bias row
         q = torch.round(wide / scale).to(torch.int8)  # |q| <= 127 by the scale
@@ -165,13 +167,18 @@ class HeadBank:
         hidden = self._buffer("hidden", sums.shape, torch.float32)
         return hidden.copy_(sums), scale
 
-    def _buffer(self, name: str, shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
+    def _buffer(
+        self, name: str, shape: tuple[int, ...], dtype: torch.dtype, bias_row: int | None = None
+    ) -> torch.Tensor:
         """A kept work tensor (fresh multi-megabyte tensors every frame were slower:
         docs/speed.md, fifth pass); made anew when the shape or type changes. Its contents are
-        whatever the last call left."""
+        whatever the last call left; one made with ``bias_row`` starts as zeros with that row
+        all ones (and callers leave those rows alone)."""
         kept = self._buffers.get(name)
         if kept is None or tuple(kept.shape) != tuple(shape) or kept.dtype != dtype:
-            kept = self._buffers[name] = torch.empty(shape, dtype=dtype)
+            kept = self._buffers[name] = torch.zeros(shape, dtype=dtype)
+            if bias_row is not None:
+                kept[bias_row] = 1.0
         return kept
 
 

@@ -111,17 +111,20 @@ class RayExecutor(Executor):
         """The latest work's hash and its object-store reference (shipped once)."""
         self._warming: list[Any] = []
         """The warm-up tasks of :meth:`prepare` (kept referenced until the executor closes)."""
+        self._preloads: list[Any] = []
+        """The early connection's preload tasks (:func:`connect_early`), until :meth:`prepare`
+        has waited for them."""
 
     # --- connection ----------------------------------------------------------------------
 
     def __enter__(self) -> RayExecutor:
         ray, opts = self.ray, self.options
-        early = _EARLY.pop("options", None)
+        early = _take_early()
         if ray.is_initialized() and early is not None:
-            if _same_cluster(early, opts):  # the command line connected before the imports
+            if _same_cluster(early.options, opts):  # connected before the command's imports
                 self._started = True
+                self._preloads = early.preloads
                 return self
-            _PRELOADS.clear()
             ray.shutdown()  # the composed config asks for another cluster than the arguments
             mark("driver: early connection dropped (another cluster)")
         if ray.is_initialized():
@@ -150,7 +153,7 @@ class RayExecutor(Executor):
         :func:`_preload`), while the driver still imports its own: a worker starts at the
         connect, but would import all that only with its first task."""
         slots = self._slots()
-        self._warming = [self._remote(_preload, retries=0).remote() for _ in range(slots)]
+        self._preloads = [self._remote(_preload, retries=0).remote() for _ in range(slots)]
         mark(f"driver: {slots} preload task(s) submitted")
 
     def _slots(self, tasks: int = 0) -> int:
@@ -162,6 +165,7 @@ class RayExecutor(Executor):
 
     def close(self) -> None:
         self._warming.clear()
+        self._preloads.clear()
         self._shipped = None
         if self._started:
             self.ray.shutdown()
@@ -177,13 +181,14 @@ class RayExecutor(Executor):
         if not self.ray.is_initialized():
             self.__enter__()
         key, work_ref = self._ship(work)
-        if _PRELOADS:  # the warm-ups on workers free for them, before any task can come first
-            self.ray.wait(_PRELOADS, num_returns=len(_PRELOADS), timeout=PRELOAD_WAIT_S)
-            _PRELOADS.clear()
+        if self._preloads:  # the warm-ups on workers free for them, before any task comes first
+            wait = self._preloads
+            self.ray.wait(wait, num_returns=len(wait), timeout=PRELOAD_WAIT_S)
+            self._preloads = []
             mark("driver: preloads done")
         slots = self._slots(tasks)
         warm_up = self._remote(_warm_up, retries=0)
-        self._warming += [warm_up.remote(key, work_ref, self._threads()) for _ in range(slots)]
+        self._warming = [warm_up.remote(key, work_ref, self._threads()) for _ in range(slots)]
         mark(f"driver: {slots} warm-up task(s) submitted")
 
     def map(
@@ -347,13 +352,25 @@ class _Setup(Work):
         return self.work.setup()
 
 
-_EARLY: dict[str, RayOptions] = {}
-"""The options :func:`connect_early` connected with, until a command's executor takes the
-connection over (or :func:`release_early` drops it)."""
-_PRELOADS: list[Any] = []
-"""The early connection's preload tasks, until :meth:`RayExecutor.prepare` has waited for them."""
+@dataclass
+class _EarlyConnection:
+    """What :func:`connect_early` connected with, and the preload tasks it handed out."""
+
+    options: RayOptions
+    preloads: list[Any]
+
+
+_early: _EarlyConnection | None = None
+"""The command line's early connection, until a command's executor takes it over or
+:func:`release_early` drops it."""
 _CLUSTER_KEYS = ("address", "local_cpus", "niceness")
 """What of :class:`RayOptions` the connection itself depends on."""
+
+
+def _take_early() -> _EarlyConnection | None:
+    global _early
+    early, _early = _early, None
+    return early
 
 
 def _same_cluster(a: RayOptions, b: RayOptions) -> bool:
@@ -390,15 +407,14 @@ def connect_early(args: Sequence[str]) -> bool:
         log.debug("no early connect: %s", exc)
         return False
     executor.preload()
-    _EARLY["options"] = options
-    _PRELOADS.extend(executor._warming)
+    global _early
+    _early = _EarlyConnection(options, executor._preloads)
     return True
 
 
 def release_early() -> None:
     """Drop an early connection no command took over (its command failed before it ran)."""
-    _PRELOADS.clear()
-    if _EARLY.pop("options", None) is not None:
+    if _take_early() is not None:
         import ray
 
         ray.shutdown()

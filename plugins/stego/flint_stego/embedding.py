@@ -84,14 +84,15 @@ class StegoEmbedding(Embedding):
         self._folded = head.fold()
 
     def directions(self, points: torch.Tensor) -> torch.Tensor:
-        if self._folded is None:
-            raise ConfigError("the stego head is not trained: call fit() or load_state() first")
-        return self._folded(points)
+        return self._trained()(points)
 
     def scorer(self, centroids: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        return self._trained().scoring(centroids)  # the centroids folded into the head
+
+    def _trained(self) -> FoldedHead:
         if self._folded is None:
             raise ConfigError("the stego head is not trained: call fit() or load_state() first")
-        return self._folded.scoring(centroids)  # the centroids folded into the head
+        return self._folded
 
     def state(self) -> dict[str, torch.Tensor]:
         if self.head is None:
