@@ -150,6 +150,11 @@ class WorldConfig:
     tall_grass_patches: int = 10
     """Tall-grass patches beside the trail, on top of the background's tall grass (which the
     verge mostly keeps back): with ``edge_hazards`` some line the trail's edge."""
+    tall_grass_height_m: list[float] = field(default_factory=list)
+    """Range of the tall grass's height, e.g. ``[0.45, 0.95]`` (``flint_sim.grass``: a visual
+    sward over the tall-grass ground, its top ragged within the range); empty (the default) =
+    painted flat on the ground. Off by default because standing grass hides the far ground and
+    raises the layout baselines of ``flint sim audit`` (plugins/sim/README.md has the figures)."""
     edge_hazards: float = 0.75
     """Share of the water, mud, rubble and tall-grass patches placed at the trail's edge (eating
     into the verge and the trail's side, the centre line kept drivable) instead of beyond the

@@ -31,6 +31,7 @@ from flint_sim.camera import (
     view_matrix,
 )
 from flint_sim.config import CameraConfig, WorldConfig
+from flint_sim.grass import tiles_in_view
 from flint_sim.noise import draw
 from flint_sim.ontology import CLASSES, C, by_name, traversable_of
 from flint_sim.photometry import (
@@ -214,6 +215,12 @@ class CameraRig:
         ``shadow=0`` always: the renderer's shadow map does not cover this world (see
         ``flint_sim.shadows``), ``camera.shadows`` casts the simulator's own.
         """
+        if self.scene.grass_bodies:
+            m = self.model
+            view = tiles_in_view(
+                self.scene.grass_boxes, T_wc, m.K, m.width, m.height, self.cfg.near_m
+            )
+            self.scene.show_sward(view)
         _, _, rgba, zbuf, seg = p.getCameraImage(
             self.model.width,
             self.model.height,
@@ -244,10 +251,13 @@ class CameraRig:
         body = np.where(sky, 0, seg)
         semantic = scene.body_class[body]
         instance = scene.body_instance[body]
-        b.ground = ground = seg == scene.terrain
+        terrain = seg == scene.terrain
+        # the tall-grass sward is ground too: shadows, texel filtering and region ids as the
+        # ground under it (its class is tall grass whatever texel its side wall stands on)
+        b.ground = ground = terrain | ((semantic == C.TALL_GRASS) & ~sky)
         finite = np.where(ground, b.depth, np.float32(0.0))
         b.texel = flat = self._texel_under(b.dirs, finite, T_wc)
-        semantic = np.where(ground, layout.material.ravel()[flat], semantic)
+        semantic = np.where(terrain, layout.material.ravel()[flat], semantic)
         region = layout.region.ravel()[flat].astype(np.uint16) + np.uint16(scene.instance_offset)
         instance = np.where(ground, region, instance)
         ego = seg == self.ego_body

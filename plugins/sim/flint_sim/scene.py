@@ -21,6 +21,8 @@ import pybullet as p
 
 from flint_sim.appearance import jitter_objects
 from flint_sim.config import WorldConfig
+from flint_sim.grass import sward_meshes, tile_boxes
+from flint_sim.meshes import Mesh
 from flint_sim.obstacles import Obstacle, Part, place_obstacles
 from flint_sim.ontology import C
 from flint_sim.terrain import Layout
@@ -56,6 +58,11 @@ class Scene:
     """Class id per pybullet body id (terrain bodies are resolved through the material map)."""
     body_instance: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint16))
     obstacle_bodies: list[int] = field(default_factory=list)
+    grass_bodies: list[int] = field(default_factory=list)
+    """The tall-grass sward's bodies (``flint_sim.grass``; visual only)."""
+    grass_boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    """(T, 2, 3) bounds of each sward body, for culling per frame."""
+    grass_shown: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     ground_rgb: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3), np.uint8))
     """(M, M, 3) painted colour per texel, indexed like the material map (kept for checks)."""
 
@@ -71,6 +78,16 @@ class Scene:
             self.body_instance = np.pad(self.body_instance, (0, size - len(self.body_instance)))
         self.body_class[body] = cls
         self.body_instance[body] = instance
+
+    def show_sward(self, visible: np.ndarray) -> None:
+        """Give the renderer only these sward tiles (a transparent body is skipped by pybullet's
+        tiny renderer, which otherwise transforms every triangle it has, seen or not)."""
+        for k in np.flatnonzero(visible != self.grass_shown):
+            alpha = 1.0 if visible[k] else 0.0
+            p.changeVisualShape(
+                self.grass_bodies[k], -1, rgbaColor=[1, 1, 1, alpha], physicsClientId=self.client
+            )
+        self.grass_shown = visible.copy()
 
     def close(self) -> None:
         if p.isConnected(self.client):
@@ -183,7 +200,31 @@ def build_scene(layout: Layout, cfg: WorldConfig, rng: np.random.Generator) -> S
             body = _part_body(client, obstacle, part, textures, z)
             scene.register(body, obstacle.cls, instance)
             scene.obstacle_bodies.append(body)
+    (grass_rng,) = rng.spawn(1)
+    sward = sward_meshes(layout, cfg, grass_rng)
+    for mesh in sward:
+        body = _mesh_body(client, mesh, ground_tex)
+        scene.register(body, C.TALL_GRASS, 0)
+        scene.grass_bodies.append(body)
+    scene.grass_boxes = tile_boxes(sward)
+    scene.grass_shown = np.ones(len(sward), bool)
     return scene
+
+
+def _mesh_body(client: int, mesh: Mesh, texture: int) -> int:
+    """A static, visual-only body of a mesh given in world coordinates."""
+    visual = p.createVisualShape(
+        p.GEOM_MESH,
+        vertices=mesh.vertices.tolist(),
+        indices=mesh.indices.reshape(-1).tolist(),
+        normals=mesh.normals.tolist(),
+        uvs=mesh.uvs.tolist(),
+        rgbaColor=[1.0, 1.0, 1.0, 1.0],
+        physicsClientId=client,
+    )
+    body = p.createMultiBody(0, -1, visual, basePosition=[0, 0, 0], physicsClientId=client)
+    p.changeVisualShape(body, -1, textureUniqueId=texture, physicsClientId=client)
+    return int(body)
 
 
 def obstacle_base_z(layout: Layout, obstacle: Obstacle) -> float:
