@@ -34,3 +34,44 @@ def test_an_explicit_choice_is_kept(value: object, expected: bool) -> None:
 def test_a_misspelled_choice_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match="overlap must be auto, true or false, got 'ture'"):
         run_cmd.overlap_choice("ture")
+
+
+def test_a_prefetched_input_stays_with_its_own_frame() -> None:
+    """The prefetcher keeps a frame's input by the frame's id; it holds the frame too, so a frame
+    read but never asked for (dropped by its caller) cannot be freed and its id handed to another
+    frame, which would then get its input."""
+    import gc
+    import weakref
+    from collections.abc import Iterator
+
+    import torch
+
+    from flint.core.overlap import Prefetcher
+    from flint.core.timing import StageTimer
+    from flint.core.types import Frame
+    from flint.testing import ListFrameSource, make_frame
+
+    class Fresh(ListFrameSource):  # makes each frame as it is read and keeps none
+        def frames(self) -> Iterator[Frame]:
+            for i in range(3):
+                yield make_frame(i, seed=i)
+
+    source = Fresh([])
+    reader = Prefetcher(
+        source, StageTimer(), 2, lambda f: torch.from_numpy(f.image.astype("float32"))[None]
+    )
+    try:
+        first = reader.next()
+        alive = weakref.ref(first)
+        del first  # read, never asked for
+        gc.collect()
+        assert alive() is not None, "the waiting input keeps its frame"
+        second = reader.next()
+        assert second is not None
+        ready = reader.prepared([second])
+        assert ready is not None
+        assert torch.equal(ready[0], torch.from_numpy(second.image.astype("float32")))
+        assert reader.prepared([second]) is None, "an input is handed out once"
+        assert reader.prepared([make_frame(9)]) is None, "a frame never read has none"
+    finally:
+        reader.close()

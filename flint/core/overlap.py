@@ -104,7 +104,9 @@ class Prefetcher(FrameReader, _Worker):
         FrameReader.__init__(self, source, timer)
         _Worker.__init__(self, self._fill, depth, "flint-prefetch")
         self._prepare = prepare
-        self._inputs: dict[int, torch.Tensor] = {}
+        # keyed by id() and holding the frame itself: a frame kept here cannot be freed, so
+        # its id is never another frame's while its input waits (even for a frame never asked)
+        self._inputs: dict[int, tuple[Frame, torch.Tensor]] = {}
         self._thread.start()
 
     def _fill(self) -> None:
@@ -144,16 +146,16 @@ class Prefetcher(FrameReader, _Worker):
             return None
         frame, ready = cast(tuple[Frame, torch.Tensor | None], item)
         if ready is not None:
-            self._inputs[id(frame)] = ready
+            self._inputs[id(frame)] = (frame, ready)
         return frame
 
     def prepared(self, frames: Sequence[Frame]) -> torch.Tensor | None:
         """The batch input of ``frames`` made ahead (as the backbone's preprocess of the same
         images would make it), or None where any frame has none; forgets them either way."""
-        ready = [self._inputs.pop(id(f), None) for f in frames]
-        if any(t is None for t in ready):
+        kept = [self._inputs.pop(id(f), None) for f in frames]
+        if any(k is None for k in kept):
             return None
-        return torch.cat(cast(list[torch.Tensor], ready))
+        return torch.cat([cast(tuple[Frame, torch.Tensor], k)[1] for k in kept])
 
 
 Finish = Callable[[Sequence[Frame], FeatureGrid], None]
