@@ -352,9 +352,9 @@ def pipeline(*sinks: Any, process_delay_s: float = 0.0) -> Pipeline:
     if process_delay_s:
         original = pipe.process
 
-        def slow(frames: Any) -> Any:
+        def slow(frames: Any, *rest: Any) -> Any:
             time.sleep(process_delay_s)
-            return original(frames)
+            return original(frames, *rest)
 
         pipe.process = slow  # type: ignore[method-assign]
     return pipe

@@ -186,10 +186,10 @@ def test_ctrl_c_ends_the_run_but_keeps_the_summary_and_closes_sinks() -> None:
     pipe = Pipeline(backbone, _heads(backbone, 1), SPEC, [sink])
     original = pipe.process
 
-    def interrupted(frames):  # type: ignore[no-untyped-def]
+    def interrupted(frames, *rest):  # type: ignore[no-untyped-def]
         if frames[0].stamp_ns == 2:
             raise KeyboardInterrupt
-        return original(frames)
+        return original(frames, *rest)
 
     pipe.process = interrupted  # type: ignore[method-assign]
     summary = pipe.run(ListFrameSource([make_frame(i) for i in range(5)]))

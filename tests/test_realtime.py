@@ -50,10 +50,10 @@ def test_pipeline_on_a_burst_drops_old_frames_never_queues() -> None:
     )
     original = pipe.process
 
-    def slow_process(frames):  # type: ignore[no-untyped-def]
+    def slow_process(frames, *rest):  # type: ignore[no-untyped-def]
         src.first_taken.set()
         threading.Event().wait(0.05)
-        return original(frames)
+        return original(frames, *rest)
 
     pipe.process = slow_process  # type: ignore[method-assign]
     summary = pipe.run(src)

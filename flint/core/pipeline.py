@@ -329,8 +329,7 @@ class Pipeline:
     ) -> None:
         for batch in batches:
             try:
-                ready = reader.prepared(batch)
-                estimates = self.process(batch) if ready is None else self.process(batch, ready)
+                estimates = self.process(batch, reader.prepared(batch))
             except FrameError as exc:
                 _skip(summary, batch, exc)
                 continue
