@@ -149,20 +149,10 @@ def _collision(client: int, part: Part, lying: bool) -> int:
 def _part_body(
     client: int, obstacle: Obstacle, part: Part, textures: dict[str, int], z: float
 ) -> int:
-    mesh = part.mesh
-    visual = p.createVisualShape(
-        p.GEOM_MESH,
-        vertices=mesh.vertices.tolist(),
-        indices=mesh.indices.reshape(-1).tolist(),
-        normals=mesh.normals.tolist(),
-        uvs=mesh.uvs.tolist(),
-        rgbaColor=[*part.rgb, 1.0],
-        physicsClientId=client,
-    )
     body = p.createMultiBody(
         0,
         _collision(client, part, obstacle.lying),
-        visual,
+        _visual(client, part.mesh, part.rgb),
         basePosition=[float(obstacle.xy[0]), float(obstacle.xy[1]), z],
         baseOrientation=p.getQuaternionFromEuler([0, 0, obstacle.yaw]),
         physicsClientId=client,
@@ -211,17 +201,23 @@ def build_scene(layout: Layout, cfg: WorldConfig, rng: np.random.Generator) -> S
     return scene
 
 
+def _visual(client: int, mesh: Mesh, rgb: tuple[float, float, float]) -> int:
+    return int(
+        p.createVisualShape(
+            p.GEOM_MESH,
+            vertices=mesh.vertices.tolist(),
+            indices=mesh.indices.reshape(-1).tolist(),
+            normals=mesh.normals.tolist(),
+            uvs=mesh.uvs.tolist(),
+            rgbaColor=[*rgb, 1.0],
+            physicsClientId=client,
+        )
+    )
+
+
 def _mesh_body(client: int, mesh: Mesh, texture: int) -> int:
     """A static, visual-only body of a mesh given in world coordinates."""
-    visual = p.createVisualShape(
-        p.GEOM_MESH,
-        vertices=mesh.vertices.tolist(),
-        indices=mesh.indices.reshape(-1).tolist(),
-        normals=mesh.normals.tolist(),
-        uvs=mesh.uvs.tolist(),
-        rgbaColor=[1.0, 1.0, 1.0, 1.0],
-        physicsClientId=client,
-    )
+    visual = _visual(client, mesh, (1.0, 1.0, 1.0))
     body = p.createMultiBody(0, -1, visual, basePosition=[0, 0, 0], physicsClientId=client)
     p.changeVisualShape(body, -1, textureUniqueId=texture, physicsClientId=client)
     return int(body)
