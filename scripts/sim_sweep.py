@@ -1,7 +1,7 @@
 """Headless drives of the demonstrator (no rendering), one JSON line each: safety and progress.
 
     .venv/bin/python scripts/sim_sweep.py arid:1 arid:2 forest:1 meadow:4 [--duration 600]
-        [--detours-per-minute 3]
+        [--detours-per-minute 3] [--world '{"relief_wavelength_m": 20}']
 
 Per drive: non-traversable contacts (``violations``), obstacle contacts (``collisions``), the
 distance driven and its share over ground other than the trail's material (under the base
@@ -24,9 +24,11 @@ from flint_sim.config import DriverConfig, load_biome
 from flint_sim.simulation import OdomSample, Simulation
 
 
-def drive(biome: str, seed: int, duration: float, driver: DriverConfig) -> dict[str, object]:
+def drive(
+    biome: str, seed: int, duration: float, driver: DriverConfig, world: dict[str, object]
+) -> dict[str, object]:
     start = time.time()
-    with Simulation(load_biome(biome), seed, driver=driver) as sim:
+    with Simulation(load_biome(biome, world), seed, driver=driver) as sim:
         trail = set(sim.layout.trail.material.tolist())
         dist, off, prev, still_since, longest = 0.0, 0.0, None, None, 0.0
         poses = hashlib.sha256()
@@ -69,13 +71,16 @@ def main() -> None:
     parser.add_argument(
         "--detours-per-minute", type=float, default=None, help="the driver's (default: its own)"
     )
+    parser.add_argument(
+        "--world", type=json.loads, default={}, help="world overrides as JSON (default: none)"
+    )
     args = parser.parse_args()
     driver = DriverConfig()
     if args.detours_per_minute is not None:
         driver.detours_per_minute = args.detours_per_minute
     for spec in args.drives:
         biome, seed = spec.split(":")
-        print(json.dumps(drive(biome, int(seed), args.duration, driver)), flush=True)
+        print(json.dumps(drive(biome, int(seed), args.duration, driver, args.world)), flush=True)
 
 
 if __name__ == "__main__":
