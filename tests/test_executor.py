@@ -102,3 +102,52 @@ def test_the_local_executor_and_the_commands_import_no_ray() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+class _FakeRay:
+    """Just what RayExecutor's connection asks of ``ray``: who connected, to what."""
+
+    def __init__(self) -> None:
+        self.up = True
+        self.calls: list[tuple[str, dict[str, Any]]] = []
+
+    def is_initialized(self) -> bool:
+        return self.up
+
+    def shutdown(self) -> None:
+        self.calls.append(("shutdown", {}))
+        self.up = False
+
+    def init(self, **kwargs: Any) -> None:
+        self.calls.append(("init", kwargs))
+        self.up = True
+
+    def cluster_resources(self) -> dict[str, float]:
+        return {"CPU": 2.0}
+
+
+@pytest.mark.parametrize("same", [True, False])
+def test_an_early_connection_is_taken_over_or_replaced_by_the_commands_cluster(
+    monkeypatch: pytest.MonkeyPatch, same: bool
+) -> None:
+    """The command line connected early (``executor.*`` overrides); the command's composed
+    config asks for the same cluster (its executor takes the connection and its preloads over)
+    or another one (say a config file's ``executor.niceness``: it drops the early connection and
+    connects as asked)."""
+    from flint.executor import ray as ray_executor
+
+    fake = _FakeRay()
+    monkeypatch.setattr(ray_executor, "import_ray", lambda: fake)
+    early = ray_executor.RayOptions(niceness=5)
+    monkeypatch.setattr(ray_executor, "_early", ray_executor._EarlyConnection(early, ["preload"]))
+    asked = ray_executor.RayOptions(niceness=5 if same else 10)
+    executor = ray_executor.RayExecutor(asked, progress=False)
+    assert executor.__enter__() is executor
+    assert ray_executor._early is None, "taken, either way"
+    if same:
+        assert fake.calls == [] and executor._preloads == ["preload"]
+    else:
+        assert [c for c, _ in fake.calls] == ["shutdown", "init"]
+        assert fake.calls[1][1]["_system_config"] == {"worker_niceness": 10}
+        assert executor._preloads == []
+    assert executor._started
