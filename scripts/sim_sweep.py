@@ -7,7 +7,8 @@ Per drive: non-traversable contacts (``violations``), obstacle contacts (``colli
 distance driven and its share over ground other than the trail's material (under the base
 link: a rough stand-in for the audit's off-trail share of the 2 s corridor), the longest
 stretch standing still, the detours driven and tried, the manoeuvres out of a place where the
-guard made the robot stand (``recoveries``), a hash of every odometry pose (two drivers that
+guard made the robot stand (``recoveries``), the commands the footprint guard changed
+(``guarded``; ``held_guarded`` while it held the robot), the terrain's slope, a hash of every odometry pose (two drivers that
 drive alike give the same), the wall time. Run from an older checkout (or with its
 ``plugins/sim`` first on PYTHONPATH) it drives that checkout's driver.
 """
@@ -59,9 +60,19 @@ def drive(
             "detours": sim.driver.detours,
             "detour_tries": getattr(sim.driver, "detour_tries", None),  # None: an older driver
             "recoveries": getattr(sim.driver, "recoveries", None),
+            "guarded": getattr(sim.driver, "guarded", None),  # commands the guard changed
+            "held_guarded": getattr(sim.driver, "held_guarded", None),
+            "slope_deg_median_p95": _slopes(sim.layout.heights, sim.layout.size_m),
             "odometry_sha256": poses.hexdigest()[:16],
             "wall_s": round(time.time() - start, 1),
         }
+
+
+def _slopes(heights: np.ndarray, size_m: float) -> list[float]:
+    """The terrain's slope in degrees: median and 95th percentile over the heightfield."""
+    gy, gx = np.gradient(heights, size_m / (heights.shape[0] - 1))
+    slope = np.degrees(np.arctan(np.hypot(gx, gy)))
+    return [round(float(np.median(slope)), 1), round(float(np.percentile(slope, 95)), 1)]
 
 
 def main() -> None:
