@@ -5,8 +5,9 @@ trail, how many traversable materials the wheels meet, whether any of it is non-
 ground), and how many hazard pixels are in view. Across logs of several biomes: the difficulty
 baselines on each held-out biome, fitted on the others -- a predictor that sees only a pixel's
 image row, and a fixed prior map of (row, column) -- scored by AUROC (traversable positive) and
-by the AUPRC of the non-traversable class. A later head-against-head table means something only
-where it clears these baselines. Metrics come from scikit-learn.
+by the AUPRC of the non-traversable class, and the prior map's AUROC split by class (which
+classes the layout ranks right without looking). A later head-against-head table means
+something only where it clears these baselines. Metrics come from scikit-learn.
 """
 
 from __future__ import annotations
@@ -73,6 +74,7 @@ class LogAudit:
     rows: list[np.ndarray] = field(default_factory=list)
     cols: list[np.ndarray] = field(default_factory=list)
     labels: list[np.ndarray] = field(default_factory=list)
+    classes: list[np.ndarray] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         ground = {k: v for k, v in self.corridor.items() if k in GROUND}
@@ -142,6 +144,7 @@ def _view(
     log.rows.append(v[pick] / h)
     log.cols.append(u[pick] / w)
     log.labels.append(trav[v[pick], u[pick]] == TRAVERSABLE)
+    log.classes.append(semantic[v[pick], u[pick]])
 
 
 def baselines(logs: list[LogAudit]) -> dict[str, dict[str, float]]:
@@ -159,26 +162,58 @@ def baselines(logs: list[LogAudit]) -> dict[str, dict[str, float]]:
             "row_only": _fit_bins(train, test, (ROW_BINS,)),
             "prior_map": _fit_bins(train, test, PRIOR_BINS),
         }
-        row = {"non_traversable_share": float(1 - test[2].mean())}
+        row: dict[str, Any] = {"non_traversable_share": float(1 - test[2].mean())}
         for name, p in scores.items():
             row[f"{name}_auroc"] = float(roc_auc_score(test[2], p))
             row[f"{name}_nontrav_auprc"] = float(average_precision_score(~test[2], 1 - p))
+        row["prior_map_by_class"] = _by_class(test, scores["prior_map"])
         out[held] = row
     return out
 
 
-def _pixels(logs: list[LogAudit]) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _by_class(pixels: Pixels, p: np.ndarray) -> dict[str, dict[str, float]]:
+    """Per class of the held-out pixels: its share, mean image row (0 top, 1 bottom), the prior
+    map's mean P(traversable) on it, and the AUROC of the class alone against every pixel of
+    the other side (near 1: the map ranks it right without looking). The prior map's AUROC is
+    the share-weighted mean of these over either side's classes."""
+    from sklearn.metrics import roc_auc_score
+
+    rows, _, y, classes = pixels
+    out = {}
+    for c in np.unique(classes):
+        mine = classes == c
+        trav = bool(y[mine].all())
+        other = ~y if trav else y
+        row = {
+            "share": float(mine.mean()),
+            "mean_row": float(rows[mine].mean()),
+            "mean_p_traversable": float(p[mine].mean()),
+        }
+        if other.any():
+            truth = np.r_[np.ones(mine.sum()), np.zeros(other.sum())]
+            score = np.r_[p[mine], p[other]] if trav else np.r_[-p[mine], -p[other]]
+            row["auroc_vs_other_side"] = float(roc_auc_score(truth, score))
+        out[CLASSES[int(c)].name] = row
+    return out
+
+
+Pixels = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""Sampled pixels: image row and column (0..1), traversable, class id."""
+
+
+def _pixels(logs: list[LogAudit]) -> Pixels | None:
     if not logs or not any(lg.labels for lg in logs):
         return None
     rows = np.concatenate([r for lg in logs for r in lg.rows])
     cols = np.concatenate([c for lg in logs for c in lg.cols])
     labels = np.concatenate([y for lg in logs for y in lg.labels])
-    return rows, cols, labels
+    classes = np.concatenate([k for lg in logs for k in lg.classes])
+    return rows, cols, labels, classes
 
 
 def _fit_bins(
-    train: tuple[np.ndarray, np.ndarray, np.ndarray],
-    test: tuple[np.ndarray, np.ndarray, np.ndarray],
+    train: Pixels,
+    test: Pixels,
     bins: tuple[int, ...],
 ) -> np.ndarray:
     """P(traversable) per (row[, column]) bin of the training pixels, read at the test pixels

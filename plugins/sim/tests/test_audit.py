@@ -47,6 +47,24 @@ def test_report_has_corridor_shares_and_held_out_baselines(two_biomes) -> None:
             assert 0 <= row[key] <= 1
 
 
+def test_the_prior_maps_auroc_splits_by_class(two_biomes) -> None:
+    """Per class of a held-out biome: its share and how well the prior map ranks it against
+    the other side; either side's classes, weighted by share, give back the overall AUROC."""
+    from flint_sim.ontology import CLASSES, TRAVERSABLE
+
+    report = run_audit(AuditConfig(logs=two_biomes, every=2, progress=False))
+    trav = {c.name for c in CLASSES if c.traversable == TRAVERSABLE}
+    for row in report["baselines"].values():
+        split = row["prior_map_by_class"]
+        assert sum(c["share"] for c in split.values()) == pytest.approx(1.0)
+        assert all(0 <= c["mean_row"] <= 1 for c in split.values())
+        for side in (trav, set(split) - trav):
+            mine = {k: v for k, v in split.items() if k in side}
+            total = sum(v["share"] for v in mine.values())
+            mean = sum(v["share"] * v["auroc_vs_other_side"] for v in mine.values()) / total
+            assert mean == pytest.approx(row["prior_map_auroc"], abs=1e-9)
+
+
 def test_one_biome_has_no_baselines(two_biomes) -> None:
     report = run_audit(AuditConfig(logs=two_biomes[:1], every=3, progress=False))
     assert report["baselines"] == {}
