@@ -153,9 +153,8 @@ class Prefetcher(FrameReader, _Worker):
         """The batch input of ``frames`` made ahead (as the backbone's preprocess of the same
         images would make it), or None where any frame has none; forgets them either way."""
         kept = [self._inputs.pop(id(f), None) for f in frames]
-        if any(k is None for k in kept):
-            return None
-        return torch.cat([cast(tuple[Frame, torch.Tensor], k)[1] for k in kept])
+        ready = [k[1] for k in kept if k is not None]
+        return torch.cat(ready) if len(ready) == len(frames) else None
 
 
 Finish = Callable[[Sequence[Frame], FeatureGrid], None]
