@@ -17,6 +17,8 @@ ground was painted with; the walls carry the colour of their top edge, streaked 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from flint_sim.config import WorldConfig
@@ -91,21 +93,18 @@ def sward_meshes(layout: Layout, cfg: WorldConfig, rng: np.random.Generator) -> 
     return meshes
 
 
+@dataclass
 class _Corners:
-    """Per grid corner (N+1, N+1): world x, y, ground and top heights, top normals, uvs."""
+    """Per grid corner (N+1, N+1): world x, y, ground and top heights, top normals, uvs; and
+    one cell's side in uv units."""
 
-    def __init__(
-        self,
-        xs: np.ndarray,
-        ys: np.ndarray,
-        ground: np.ndarray,
-        top: np.ndarray,
-        normals: np.ndarray,
-        uv: np.ndarray,
-        uv_cell: float,
-    ) -> None:
-        self.xs, self.ys, self.ground, self.top = xs, ys, ground, top
-        self.normals, self.uv, self.uv_cell = normals, uv, uv_cell
+    xs: np.ndarray
+    ys: np.ndarray
+    ground: np.ndarray
+    top: np.ndarray
+    normals: np.ndarray
+    uv: np.ndarray
+    uv_cell: float
 
 
 # Each wall: (neighbour offset (di, dj), its two corners as offsets from the cell's (i, j)
@@ -170,6 +169,10 @@ def tile_boxes(meshes: list[Mesh]) -> np.ndarray:
     return np.array([[m.vertices.min(axis=0), m.vertices.max(axis=0)] for m in meshes])
 
 
+_BOX_CORNERS = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)], bool)
+"""A box's eight corners: which of its axes take the box's maximum."""
+
+
 def tiles_in_view(
     boxes: np.ndarray, T_wc: np.ndarray, K: np.ndarray, width: int, height: int, near: float
 ) -> np.ndarray:
@@ -178,8 +181,7 @@ def tiles_in_view(
     if len(boxes) == 0:
         return np.zeros(0, bool)
     lo, hi = boxes[:, 0], boxes[:, 1]
-    pick = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)], bool)
-    corners = np.where(pick[None], hi[:, None], lo[:, None])  # (T, 8, 3)
+    corners = np.where(_BOX_CORNERS[None], hi[:, None], lo[:, None])  # (T, 8, 3)
     cam = (corners - T_wc[:3, 3]) @ T_wc[:3, :3]
     z = cam[..., 2]
     front = z > near
