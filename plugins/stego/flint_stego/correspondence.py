@@ -31,6 +31,20 @@ def correlation(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return torch.bmm(a, b.reshape(n, t * q, c).transpose(1, 2)).view(n, -1, t, q)
 
 
+def cyclic_partners(x: torch.Tensor, offsets: list[int]) -> torch.Tensor:
+    """(B, T, P, C) partner sets of points ``x`` (B, P, C): set t of frame i holds the points of
+    frame (i + offsets[t]) mod B. Offsets 0, 1, ..., T - 1 (T <= B) are read as overlapping
+    windows of ``x`` with its first T - 1 frames appended, without copying each set (this is for
+    the teacher, without gradient: a window view's backward would be a slow scatter)."""
+    b, t = len(x), len(offsets)
+    if offsets != list(range(t)) or t > b or x.requires_grad:
+        index = (torch.arange(b)[:, None] + torch.tensor(offsets)) % b
+        return x[index]
+    frames = torch.cat([x, x[: t - 1]]) if t > 1 else x.contiguous()
+    step = frames.stride(0)
+    return frames.as_strided((b, t, *x.shape[1:]), (step, step, *frames.stride()[1:]))
+
+
 def feature_correlation(f1: torch.Tensor, f2: torch.Tensor, *, pointwise: bool) -> torch.Tensor:
     """The teacher ``F`` (B, P, T, Q) of unit backbone features, no gradient.
 
@@ -39,10 +53,10 @@ def feature_correlation(f1: torch.Tensor, f2: torch.Tensor, *, pointwise: bool) 
     """
     with torch.no_grad():
         fd = correlation(f1, f2)
-        if pointwise:
+        if pointwise:  # in place: the products are large, and a fresh one costs page faults
             mean = fd.mean(dim=(0, 1, 3), keepdim=True)
-            fd = fd - fd.mean(dim=3, keepdim=True)
-            fd = fd - fd.mean(dim=(0, 1, 3), keepdim=True) + mean
+            fd.sub_(fd.mean(dim=3, keepdim=True))
+            fd.sub_(fd.mean(dim=(0, 1, 3), keepdim=True)).add_(mean)
     return fd
 
 
@@ -60,11 +74,12 @@ def pairing_losses(
     ``c1`` (B, P, C) against each frame's T partner sets ``f2`` (B, T, Q, D), ``c2``
     (B, T, Q, C), one shift per pairing (T,). ``zero_clamp`` (STEGO's default) clamps ``S`` at
     0, so codes that are already anti-correlated are not pushed further apart."""
-    target = feature_correlation(f1, f2, pointwise=pointwise) - shifts.view(1, 1, -1, 1)
+    target = feature_correlation(f1, f2, pointwise=pointwise).sub_(shifts.view(1, 1, -1, 1))
     cd = correlation(c1, c2)
     if zero_clamp:
         cd = torch.relu(cd)  # clamp at 0; relu's backward is the cheaper one
-    return -(cd * target).mean(dim=(0, 1, 3))
+    # a sum divided afterwards: the gradient of a mean, without dividing all of it
+    return -(cd * target).sum(dim=(0, 1, 3)) / (cd.numel() // cd.shape[2])
 
 
 def correspondence_loss(
@@ -96,7 +111,7 @@ def correspondence_loss(
     offsets = [0] + ([1 + j % (b - 1) for j in range(neg_samples)] if b > 1 else [])
     partners = (torch.arange(b)[:, None] + torch.tensor(offsets)) % b  # (B, T)
     shifts = torch.tensor([intra.shift] + [negative.shift] * (len(offsets) - 1))
-    own = pairing_losses(f1, f1[partners], c1, c1[partners], shifts, **opts)
+    own = pairing_losses(f1, cyclic_partners(f1, offsets), c1, c1[partners], shifts, **opts)
     near = pairing_losses(f1, f2[:, None], c1, c2[:, None], torch.tensor([inter.shift]), **opts)[0]
     loss = intra.weight * own[0] + inter.weight * near
     if len(offsets) > 1:

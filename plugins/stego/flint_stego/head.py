@@ -35,7 +35,7 @@ class SegmentationHead(nn.Module):
         self.register_buffer("std", torch.ones(feature_dim))
 
     def standardise(self, feats: torch.Tensor) -> torch.Tensor:
-        return (feats - self.mean) / self.std
+        return (feats - self.mean).div_(self.std)
 
     def forward(self, standardised: torch.Tensor) -> torch.Tensor:
         return self.linear(standardised) + self.nonlinear(standardised)
@@ -126,13 +126,14 @@ def gather(points: torch.Tensor, frames: torch.Tensor, patches: torch.Tensor) ->
     return points[frames[:, None], patches]
 
 
-def channel_dropout(feats: torch.Tensor, p: float, generator: torch.Generator) -> torch.Tensor:
-    """STEGO's ``Dropout2d`` on points ``(B, P, D)``: whole channels of a frame zeroed with
-    probability ``p``, the rest scaled by 1 / (1 - p)."""
+def channel_dropout_(feats: torch.Tensor, p: float, generator: torch.Generator) -> torch.Tensor:
+    """STEGO's ``Dropout2d`` on points ``(B, P, D)``, in place (the step's gathered points are
+    its own copies, and a fresh product of this size costs page faults): whole channels of a
+    frame zeroed with probability ``p``, the rest scaled by 1 / (1 - p)."""
     if p <= 0.0:
         return feats
     keep = torch.rand(feats.shape[0], 1, feats.shape[2], generator=generator) >= p
-    return feats * (keep / (1.0 - p))
+    return feats.mul_(keep / (1.0 - p))
 
 
 def train_head(
@@ -174,8 +175,8 @@ def _step_loss(
     size = (len(frames), c.feature_samples**2)
     f1 = gather(points, frames, torch.randint(points.shape[1], size, generator=generator))
     f2 = gather(points, partners, torch.randint(points.shape[1], size, generator=generator))
-    codes = [head(channel_dropout(head.standardise(f), c.dropout, generator)) for f in (f1, f2)]
-    signal = [channel_dropout(f, c.dropout, generator) for f in (f1, f2)]
+    codes = [head(channel_dropout_(head.standardise(f), c.dropout, generator)) for f in (f1, f2)]
+    signal = [channel_dropout_(f, c.dropout, generator) for f in (f1, f2)]  # codes are made
     return correspondence_loss(
         signal[0],
         signal[1],

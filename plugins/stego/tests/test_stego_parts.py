@@ -8,7 +8,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 from flint_stego.config import StegoConfig
-from flint_stego.correspondence import Term, correspondence_loss
+from flint_stego.correspondence import Term, correspondence_loss, cyclic_partners
 from flint_stego.kmeans import assign, spherical_kmeans
 from flint_stego.propagate import propagate
 
@@ -134,3 +134,69 @@ def test_the_loss_pulls_codes_apart_only_down_to_orthogonal() -> None:
         correspondence_loss(feats, feats, c, c, neg_samples=1, **terms).backward()
     assert codes.grad is not None and codes.grad.abs().sum() > 0
     assert anti.grad is not None and torch.count_nonzero(anti.grad) == 0
+
+
+def test_cyclic_partner_sets_are_windows_not_copies() -> None:
+    x = torch.randn(5, 3, 4)
+    for offsets in ([0, 1, 2], [0], [0, 1, 2, 3, 4], [0, 2, 1], [0, 1, 1]):
+        index = (torch.arange(5)[:, None] + torch.tensor(offsets)) % 5
+        assert torch.equal(cyclic_partners(x, offsets), x[index]), offsets
+    windows = cyclic_partners(x, [0, 1, 2])
+    assert windows.untyped_storage().nbytes() == 7 * 3 * 4 * 4  # 5 frames and 2 repeated
+    assert windows.reshape(5, 9, 4).untyped_storage().data_ptr() == windows.data_ptr()
+
+
+def naive_loss(
+    feats: torch.Tensor,
+    feats_nn: torch.Tensor,
+    codes: torch.Tensor,
+    codes_nn: torch.Tensor,
+    weights: tuple[float, float, float],
+    shifts: tuple[float, float, float],
+    neg_samples: int,
+) -> torch.Tensor:
+    """STEGO's loss written plainly, pairing by pairing, out of place (a reference)."""
+
+    def term(
+        f_a: torch.Tensor, f_b: torch.Tensor, c_a: torch.Tensor, c_b: torch.Tensor, shift: float
+    ) -> torch.Tensor:
+        fd = torch.einsum("bpd,bqd->bpq", F.normalize(f_a, dim=2), F.normalize(f_b, dim=2))
+        fd = fd.detach()
+        mean = fd.mean()
+        fd = fd - fd.mean(dim=2, keepdim=True)
+        fd = fd - fd.mean() + mean
+        cd = torch.einsum("bpc,bqc->bpq", F.normalize(c_a, dim=2), F.normalize(c_b, dim=2))
+        return -(cd.clamp(min=0) * (fd - shift)).mean()
+
+    b = len(feats)
+    roll = [1 + j % (b - 1) for j in range(neg_samples)]
+    negatives = [term(feats, feats.roll(-j, 0), codes, codes.roll(-j, 0), shifts[2]) for j in roll]
+    return (
+        weights[0] * term(feats, feats, codes, codes, shifts[0])
+        + weights[1] * term(feats, feats_nn, codes, codes_nn, shifts[1])
+        + weights[2] * torch.stack(negatives).mean()
+    )
+
+
+@pytest.mark.parametrize(("frames", "neg_samples"), [(6, 3), (3, 5)])
+def test_the_loss_and_its_gradient_match_a_plain_reference(frames: int, neg_samples: int) -> None:
+    """The batched loss (windowed partner sets, in-place teacher) against pairing-by-pairing
+    products, including batches too small for distinct negatives."""
+    gen = torch.Generator().manual_seed(3)
+    feats, feats_nn = torch.randn(2, frames, 9, 12, generator=gen)
+    codes = torch.randn(2, frames, 9, 5, generator=gen)
+    got, want = (codes.clone().requires_grad_() for _ in range(2))
+    inputs = feats.clone(), feats_nn.clone()
+    weights, shifts = (0.67, 0.25, 0.63), (0.18, 0.12, 0.46)
+    terms = {
+        name: Term(w, s)
+        for name, w, s in zip(("intra", "inter", "negative"), weights, shifts, strict=True)
+    }
+    loss = correspondence_loss(feats, feats_nn, got[0], got[1], neg_samples=neg_samples, **terms)
+    reference = naive_loss(feats, feats_nn, want[0], want[1], weights, shifts, neg_samples)
+    loss.backward()
+    reference.backward()
+    assert torch.allclose(loss, reference, atol=1e-6)
+    assert got.grad is not None and want.grad is not None
+    assert torch.allclose(got.grad, want.grad, atol=1e-6)
+    assert torch.equal(feats, inputs[0]) and torch.equal(feats_nn, inputs[1])  # not touched

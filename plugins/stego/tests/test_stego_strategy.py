@@ -170,7 +170,10 @@ def test_capabilities() -> None:
 REFERENCE_GFLOPS = 150.0
 """One core's fp32 1024x1024 matmul rate (``flint.bench.measure.matmul_gflops``) on the machine
 the fit target is set for: the 2-core Intel Xeon with AVX-512 and AMX FLINT is developed on,
-where the fit takes 45-52 s (147-153 GFLOP/s measured there)."""
+where the fit took 45-52 s (147-153 GFLOP/s measured there). A CI machine at 151 GFLOP/s once took
+63.5 s, so the rate is a rough guide to the fit's speed (which also moves large tensors through
+memory); since the teacher's partner sets became windows and the step's large tensors are
+reused in place, the same fit takes 38-40 s on a 2.60 GHz AVX-512 Xeon at 149 GFLOP/s."""
 QUIET_CORES = 0.3
 """A label round is timed on a quiet machine where other processes took at most this many
 cores' worth of CPU (or a VM's steal) while it ran."""
