@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/sim_sweep.py arid:1 arid:2 forest:1 meadow:4 [--duration 600]
         [--detours-per-minute 3] [--world '{"relief_wavelength_m": 20}']
+        [--driver '{"clearance_m": 0.4}']
 
 Per drive: non-traversable contacts (``violations``), obstacle contacts (``collisions``), the
 distance driven and its share over ground other than the trail's material (under the base
@@ -85,8 +86,11 @@ def main() -> None:
     parser.add_argument(
         "--world", type=json.loads, default={}, help="world overrides as JSON (default: none)"
     )
+    parser.add_argument(
+        "--driver", type=json.loads, default={}, help="driver overrides as JSON (default: none)"
+    )
     args = parser.parse_args()
-    driver = DriverConfig()
+    driver = DriverConfig(**args.driver)
     if args.detours_per_minute is not None:
         driver.detours_per_minute = args.detours_per_minute
     for spec in args.drives:

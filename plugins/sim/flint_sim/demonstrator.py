@@ -674,7 +674,8 @@ class Demonstrator:
             self.offset = 0.0
         elif self.standing >= STANDING_TICKS and self.path is None:
             self._rejoin(xy, i)  # stuck on the trail (between hazards at a bend): a way on
-            self.standing = 0
+            if self.path is not None:  # none: the count goes on, so the held guard takes over
+                self.standing = 0
         if self.path is None and self._off_trail(xy):
             self._rejoin(xy, i)
             if self.path is None:

@@ -444,3 +444,34 @@ def test_a_robot_that_gets_nowhere_is_given_a_manoeuvre_whatever_the_guard_count
     assert driver.recoveries == 1 and driver.stalls == 1
     assert STALL_S <= ticks * 0.1 <= STALL_S + 0.3, ticks
     assert driver.manoeuvre  # the way on is being driven
+
+
+def test_a_robot_with_no_way_on_is_given_the_held_guard() -> None:
+    """On the trail, the guard making the robot stand and no way on found (no path to the trail
+    ahead, no manoeuvre: a hilly 600 s forest drive, seed 5, stood 94 s so): the standing count
+    is not restarted, so the held guard takes over and creeps the robot away, moves that never
+    bring it closer to the mud. Before, the count restarted every ``STANDING_TICKS`` with the
+    held guard never reached."""
+    layout = _gap_layout()
+    cfg = DriverConfig(detours_per_minute=0.0, stops_per_minute=0.0)
+    driver = Demonstrator(layout, cfg, np.random.default_rng(0), 0.1)
+    driver.planner.plan = lambda *_: None  # type: ignore[method-assign]  # no way on
+    driver.next_recovery = np.inf  # and no manoeuvre
+    yaw = 0.5
+    corner = np.array([0.5 * FOOTPRINT_M[0], 0.5 * FOOTPRINT_M[1]])
+    c, s = np.cos(yaw), np.sin(yaw)
+    xy = np.array([_GAP_X[0] - 0.05, _GAP_HALF_M - 0.10]) - np.array(
+        [c * corner[0] - s * corner[1], s * corner[0] + c * corner[1]]
+    )
+    start, closest = xy.copy(), _bank_gap(xy, yaw)
+    for _ in range(300):
+        T = np.eye(4)
+        T[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+        T[:2, 3] = xy
+        cmd = driver.command(T)
+        poses, yaws = rollout(xy, yaw, cmd, 0.1)
+        xy, yaw = poses[-1], float(yaws[-1])
+        closest = min(closest, _bank_gap(xy, yaw))
+    assert driver.held_guarded > 0
+    assert np.linalg.norm(xy - start) > 0.5, xy
+    assert closest >= min(_bank_gap(start, 0.5), GUARD_MARGIN_M) - layout.texel_m, closest
