@@ -295,6 +295,12 @@ class DriverConfig:
     clearance_m: float = 0.5
     """Clearance the detour planner keeps between the footprint and anything non-traversable
     (hazard ground, obstacles)."""
+    resume_detours: bool = False
+    """Drifted off a detour's path, plan the way back onto it a few metres on and drive the
+    rest of the detour (off: give the detour up for the way back to the trail). On, the
+    10-minute audit's logs drive 0.55 / 0.57 of the corridor off the trail in meadow and arid
+    (0.34 off), but their layout baselines get easier (prior map 0.816 / 0.831 against 0.797 /
+    0.797; plugins/sim/README.md), so it is off by default."""
 
 
 @dataclass

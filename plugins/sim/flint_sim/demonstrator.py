@@ -6,7 +6,9 @@ On the trail it steers by pure pursuit towards a point ahead on the centre line 
 slowly wandering lateral offset, bounded so the chassis stays on the trail surface. Every so
 often (``detours_per_minute``) it leaves: a minimum-cost path (:mod:`flint_sim.detour`) from where
 it is, through a waypoint several metres to the side, back to the trail further on, over
-traversable ground only (verge, grass, gravel, leaf litter) and clear of obstacles. Before each
+traversable ground only (verge, grass, gravel, leaf litter) and clear of obstacles; drifted off
+it, the driver heads back to the trail (or, with ``resume_detours``, back onto the path a few
+metres on, keeping the rest of the detour). Before each
 command a short rollout of the footprint is checked against the material map; on the trail the
 driver falls back to the centre line, on a detour it heads back to the trail. Last, a footprint
 guard replaces any command that would bring the footprint, with a margin, onto non-traversable
@@ -45,6 +47,10 @@ REJOIN_BEHIND_M = (-8.0, -12.0)
 with every goal ahead out of reach)."""
 MAX_DEVIATION_M = 0.35
 """Furthest the driver lets itself drift from a detour path before planning anew."""
+RESUME_AHEAD_M = (3.0, 6.0)
+"""With ``resume_detours``, a driver drifted off a detour's path plans its way back onto the
+path this far further along (tried in turn) and drives the rest of the detour from there; only
+where neither can be reached does it head back to the trail."""
 GUARD_S = 0.8
 """How far ahead the footprint guard checks each command."""
 GUARD_MARGIN_M = 0.12
@@ -216,6 +222,8 @@ class Demonstrator:
         """Times a detour was due and looked for (``detours`` of them found a way)."""
         self.rejoins = 0
         """Times the driver left a detour's plan and planned its way back."""
+        self.resumes = 0
+        """Times the driver drifted off a detour's path and planned its way back onto it."""
         self.held = 0
         """Control ticks spent standing off the trail because no way back was found."""
         self.guarded = 0
@@ -316,6 +324,21 @@ class Demonstrator:
             self.path = self.planner.plan([xy, self.trail.points[goal]])
             if self.path is not None:
                 return
+
+    def _resume(self, xy: np.ndarray, i: int) -> None:
+        """Drifted off the detour's path: a way back onto it ``RESUME_AHEAD_M`` further along,
+        then the rest of it; where neither point can be reached, a way back to the trail."""
+        assert self.path is not None
+        for metres in RESUME_AHEAD_M:
+            k = self.path_index + round(metres / TRAIL_SPACING_M)
+            if k >= len(self.path) - 4:
+                break
+            leg = self.planner.plan([xy, self.path[k]])
+            if leg is not None:
+                self.path, self.path_index = np.vstack([leg, self.path[k + 1 :]]), 0
+                self.resumes += 1
+                return
+        self._rejoin(xy, i)
 
     def _path_step(self, xy: np.ndarray, yaw: float, v: float) -> float | None:
         """Yaw rate towards the detour path ahead; None (and the detour over) at its end."""
@@ -667,7 +690,8 @@ class Demonstrator:
 
         A detour path keeps the footprint clear of hazards and obstacles by construction
         (with ``clearance_m``); the driver stays within ``MAX_DEVIATION_M`` of it, planning a new
-        way back to the trail when it drifts further. Off the trail without a way back it
+        way back to the trail when it drifts further (with ``resume_detours``, back onto the
+        path a few metres on: :meth:`_resume`). Off the trail without a way back it
         stands still (``held``) and plans again; it never cuts across to the trail."""
         if self.standing >= STANDING_TICKS and self.path is not None:
             self.path = None  # the guard keeps stopping this detour: give it up
@@ -682,7 +706,7 @@ class Demonstrator:
                 return self._hold()
         if self.path is not None:
             if self._deviation(xy) > MAX_DEVIATION_M:
-                self._rejoin(xy, i)
+                self._resume(xy, i) if self.cfg.resume_detours else self._rejoin(xy, i)
             omega = self._path_step(xy, yaw, self.v) if self.path is not None else None
             if omega is not None:
                 self.held = 0

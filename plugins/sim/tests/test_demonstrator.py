@@ -11,6 +11,7 @@ from flint_sim.config import DriverConfig
 from flint_sim.demonstrator import (
     GUARD_MARGIN_M,
     GUARD_S,
+    MAX_DEVIATION_M,
     RECOVERY_FLOOR_M,
     STALL_S,
     STANDING_TICKS,
@@ -24,7 +25,7 @@ from flint_sim.ontology import C
 from flint_sim.recovery import Move
 from flint_sim.robot import FOOTPRINT_M
 from flint_sim.simulation import CmdSample, OdomSample, Simulation
-from flint_sim.terrain import Layout, Trail
+from flint_sim.terrain import TRAIL_SPACING_M, Layout, Trail
 
 
 def _drive(world, seed: int, seconds: float, driver: DriverConfig | None = None):
@@ -475,3 +476,31 @@ def test_a_robot_with_no_way_on_is_given_the_held_guard() -> None:
     assert driver.held_guarded > 0
     assert np.linalg.norm(xy - start) > 0.5, xy
     assert closest >= min(_bank_gap(start, 0.5), GUARD_MARGIN_M) - layout.texel_m, closest
+
+
+@pytest.mark.parametrize("resume", [True, False])
+def test_a_driver_drifted_off_a_detour_drives_back_onto_it_or_to_the_trail(resume: bool) -> None:
+    """With ``resume_detours``, drifted further than ``MAX_DEVIATION_M`` from a detour's path
+    (a skid-steer on a side slope, say), the driver plans its way back onto the path a few
+    metres on and keeps the rest of the detour; without, it gives the detour up for the way back
+    to the trail (on hilly ground that halved the time spent off the trail)."""
+    layout = _gap_layout()
+    cfg = DriverConfig(detours_per_minute=0.0, stops_per_minute=0.0, resume_detours=resume)
+    driver = Demonstrator(layout, cfg, np.random.default_rng(0), 0.1)
+    x = np.arange(-6.0, 0.0, TRAIL_SPACING_M)
+    detour = np.stack([x, np.full_like(x, 4.0)], axis=1)  # 4 m beside the trail, dirt all along
+    driver.path, driver.path_index = detour.copy(), 0
+    T = np.eye(4)
+    T[:2, 3] = detour[8] + [0.0, MAX_DEVIATION_M + 0.15]  # drifted 0.5 m to the side
+    driver.v = 1.0
+    driver.command(T)
+    assert driver.path is not None
+    if not resume:  # to the trail (y = 0), a few metres ahead
+        assert driver.resumes == 0 and driver.rejoins == 1
+        assert abs(driver.path[-1][1]) < 0.3 and driver.path[-1][0] > T[0, 3]
+        return
+    assert driver.resumes == 1 and driver.rejoins == 0
+    np.testing.assert_allclose(driver.path[-1], detour[-1])  # the rest of the detour is kept
+    assert np.linalg.norm(driver.path[0] - T[:2, 3]) < 0.3  # from where the robot is
+    back_on = np.linalg.norm(detour[None, :, :] - driver.path[:, None, :], axis=2).min(axis=1)
+    assert (back_on[len(driver.path) // 2 :] < 0.05).all()  # and on the old path from then on
