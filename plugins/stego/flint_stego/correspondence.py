@@ -60,26 +60,79 @@ def feature_correlation(f1: torch.Tensor, f2: torch.Tensor, *, pointwise: bool) 
     return fd
 
 
-def pairing_losses(
-    f1: torch.Tensor,
-    f2: torch.Tensor,
-    c1: torch.Tensor,
-    c2: torch.Tensor,
-    shifts: torch.Tensor,
+@dataclass(frozen=True)
+class Teacher:
+    """A step's targets ``F - shift``, without gradient: ``own`` (B, P, T, Q) for each frame
+    with itself and its T - 1 negative partners, ``near`` (B, P, 1, Q) with its k-NN frame."""
+
+    own: torch.Tensor
+    near: torch.Tensor
+
+
+def pairing_offsets(b: int, neg_samples: int) -> list[int]:
+    """The partner offsets of a batch of ``b`` frames: 0 (the frame itself), then the j-th of
+    ``neg_samples`` negatives is the frame 1 + j mod (b - 1) places further along (cyclically)."""
+    return [0] + ([1 + j % (b - 1) for j in range(neg_samples)] if b > 1 else [])
+
+
+def teach(
+    feats: torch.Tensor,
+    feats_nn: torch.Tensor,
     *,
+    intra: Term,
+    inter: Term,
+    negative: Term,
+    neg_samples: int,
     pointwise: bool = True,
-    zero_clamp: bool = True,
+) -> Teacher:
+    """The :class:`Teacher` of backbone points ``feats`` (B, P, D) and ``feats_nn`` (B, Q, D)
+    (one k-NN frame of each): needs no codes, so it can be computed ahead of the step."""
+    with torch.no_grad():
+        f1, f2 = F.normalize(feats, dim=2), F.normalize(feats_nn, dim=2)
+        offsets = pairing_offsets(len(feats), neg_samples)
+        shifts = torch.tensor([intra.shift] + [negative.shift] * (len(offsets) - 1))
+        own = feature_correlation(f1, cyclic_partners(f1, offsets), pointwise=pointwise)
+        near = feature_correlation(f1, f2[:, None], pointwise=pointwise)
+        return Teacher(own.sub_(shifts.view(1, 1, -1, 1)), near.sub_(torch.tensor(inter.shift)))
+
+
+def pairing_losses(
+    target: torch.Tensor, c1: torch.Tensor, c2: torch.Tensor, *, zero_clamp: bool = True
 ) -> torch.Tensor:
-    """(T,) ``-mean((F - shift) * clamp(S))`` of unit features ``f1`` (B, P, D) and unit codes
-    ``c1`` (B, P, C) against each frame's T partner sets ``f2`` (B, T, Q, D), ``c2``
-    (B, T, Q, C), one shift per pairing (T,). ``zero_clamp`` (STEGO's default) clamps ``S`` at
-    0, so codes that are already anti-correlated are not pushed further apart."""
-    target = feature_correlation(f1, f2, pointwise=pointwise).sub_(shifts.view(1, 1, -1, 1))
+    """(T,) ``-mean(target * clamp(S))`` of unit codes ``c1`` (B, P, C) against each frame's T
+    partner sets ``c2`` (B, T, Q, C), ``target`` (B, P, T, Q) a :class:`Teacher`'s.
+    ``zero_clamp`` (STEGO's default) clamps ``S`` at 0, so codes that are already
+    anti-correlated are not pushed further apart."""
     cd = correlation(c1, c2)
     if zero_clamp:
         cd = torch.relu(cd)  # clamp at 0; relu's backward is the cheaper one
     # a sum divided afterwards: the gradient of a mean, without dividing all of it
     return -(cd * target).sum(dim=(0, 1, 3)) / (cd.numel() // cd.shape[2])
+
+
+def student_loss(
+    teacher: Teacher,
+    codes: torch.Tensor,
+    codes_nn: torch.Tensor,
+    *,
+    intra: Term,
+    inter: Term,
+    negative: Term,
+    zero_clamp: bool = True,
+) -> torch.Tensor:
+    """The weighted sum of the intra, k-NN inter and averaged negative terms of codes ``codes``
+    (B, P, C) and ``codes_nn`` (B, Q, C) against ``teacher`` (of the same points). The
+    frame-with-itself and negative pairings are evaluated together, as one batched product."""
+    c1, c2 = F.normalize(codes, dim=2), F.normalize(codes_nn, dim=2)
+    b, t = len(codes), teacher.own.shape[2]
+    offsets = pairing_offsets(b, t - 1)
+    partners = (torch.arange(b)[:, None] + torch.tensor(offsets)) % b  # (B, T)
+    own = pairing_losses(teacher.own, c1, c1[partners], zero_clamp=zero_clamp)
+    near = pairing_losses(teacher.near, c1, c2[:, None], zero_clamp=zero_clamp)[0]
+    loss = intra.weight * own[0] + inter.weight * near
+    if t > 1:
+        loss = loss + negative.weight * own[1:].mean()
+    return loss
 
 
 def correspondence_loss(
@@ -95,25 +148,14 @@ def correspondence_loss(
     pointwise: bool = True,
     zero_clamp: bool = True,
 ) -> torch.Tensor:
-    """The weighted sum of the intra, k-NN inter and random-negative terms.
+    """The weighted sum of the intra, k-NN inter and random-negative terms: :func:`teach` then
+    :func:`student_loss`.
 
     ``feats``/``codes`` (B, P, D)/(B, P, C) are points of a batch of frames in random order,
     ``feats_nn``/``codes_nn`` points of one nearest-neighbour frame of each. The j-th of
     ``neg_samples`` negative pairings matches every frame with the one j places further along
-    the batch (cyclically): a random other frame, as STEGO's random permutations give. The
-    negative terms are averaged; the frame-with-itself and negative pairings are evaluated
-    together, as one batched product.
+    the batch (cyclically): a random other frame, as STEGO's random permutations give.
     """
-    opts = {"pointwise": pointwise, "zero_clamp": zero_clamp}
-    f1, f2 = F.normalize(feats, dim=2), F.normalize(feats_nn, dim=2)
-    c1, c2 = F.normalize(codes, dim=2), F.normalize(codes_nn, dim=2)
-    b = len(feats)
-    offsets = [0] + ([1 + j % (b - 1) for j in range(neg_samples)] if b > 1 else [])
-    partners = (torch.arange(b)[:, None] + torch.tensor(offsets)) % b  # (B, T)
-    shifts = torch.tensor([intra.shift] + [negative.shift] * (len(offsets) - 1))
-    own = pairing_losses(f1, cyclic_partners(f1, offsets), c1, c1[partners], shifts, **opts)
-    near = pairing_losses(f1, f2[:, None], c1, c2[:, None], torch.tensor([inter.shift]), **opts)[0]
-    loss = intra.weight * own[0] + inter.weight * near
-    if len(offsets) > 1:
-        loss = loss + negative.weight * own[1:].mean()
-    return loss
+    terms = {"intra": intra, "inter": inter, "negative": negative}
+    teacher = teach(feats, feats_nn, neg_samples=neg_samples, pointwise=pointwise, **terms)
+    return student_loss(teacher, codes, codes_nn, zero_clamp=zero_clamp, **terms)

@@ -49,7 +49,9 @@ class StegoStrategy(LabelStrategy):
         """Learn the embedding and the ``clusters`` centroids from ``(N, D, h, w)`` features;
         the same sample and ``seed`` give the same state, in any process: the fit runs on one
         torch thread (float sums in another order would give other weights; the small head
-        trains as fast on one thread, and far faster when another process takes a core)."""
+        trains as fast on one thread, and far faster when another process takes a core), the
+        next step's teacher on a second one where there is a second CPU (same bits either way,
+        :func:`~flint_stego.head.train_head`)."""
         with torch_threads(1):
             self._fit(features)
 

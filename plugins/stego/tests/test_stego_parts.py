@@ -7,10 +7,13 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+from flint_stego import head as head_module
 from flint_stego.config import StegoConfig
 from flint_stego.correspondence import Term, correspondence_loss, cyclic_partners
 from flint_stego.kmeans import assign, spherical_kmeans
 from flint_stego.propagate import propagate
+
+from flint.core.threads import torch_threads
 
 # A 4 x 4 frame: rows 0-1 entirely above the horizon, rows 2-3 below; row 3 is on the hood.
 HORIZON = np.array([[1.0] * 4, [1.0] * 4, [0.0] * 4, [0.0] * 4], dtype=np.float32)
@@ -200,3 +203,26 @@ def test_the_loss_and_its_gradient_match_a_plain_reference(frames: int, neg_samp
     assert got.grad is not None and want.grad is not None
     assert torch.allclose(got.grad, want.grad, atol=1e-6)
     assert torch.equal(feats, inputs[0]) and torch.equal(feats_nn, inputs[1])  # not touched
+
+
+def test_the_teacher_on_a_second_thread_trains_the_same_head_bit_for_bit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The next step's teacher computed on another thread, or in line (one CPU): the same
+    weights, and the same as the plain permuted copy the sample's points were made from."""
+    features = torch.randn(12, 24, 4, 4, generator=torch.Generator().manual_seed(3))
+    points = features.permute(0, 2, 3, 1).reshape(12, 16, 24)
+    assert torch.equal(head_module.patch_major(features), points)
+    config = StegoConfig(
+        code_dim=5, hidden_dim=8, batch_size=4, feature_samples=3, epochs=3, neg_samples=2
+    )
+    heads = {}
+    for cpus in (2, 1):
+        monkeypatch.setattr(head_module, "available_cpus", lambda cpus=cpus: cpus)
+        with torch_threads(1):
+            trained = head_module.train_head(features, config, torch.Generator().manual_seed(0))
+        heads[cpus] = trained.state_dict()
+    assert heads[2].keys() == heads[1].keys()
+    assert all(torch.equal(heads[2][k], heads[1][k]) for k in heads[2])
+    untrained = head_module.new_head(24, config).state_dict()
+    assert not torch.equal(heads[2]["linear.weight"], untrained["linear.weight"])

@@ -173,7 +173,9 @@ the fit target is set for: the 2-core Intel Xeon with AVX-512 and AMX FLINT is d
 where the fit took 45-52 s (147-153 GFLOP/s measured there). A CI machine at 151 GFLOP/s once took
 63.5 s, so the rate is a rough guide to the fit's speed (which also moves large tensors through
 memory); since the teacher's partner sets became windows and the step's large tensors are
-reused in place, the same fit takes 38-40 s on a 2.60 GHz AVX-512 Xeon at 149 GFLOP/s."""
+reused in place, the same fit took 37-41 s on a 2.60 GHz AVX-512 Xeon at 149 GFLOP/s; since the
+next step's teacher is computed on the second core, 38.8 s on an AMD EPYC (Zen 4) at 74 GFLOP/s
+(54.1 s before, where the fit is not judged)."""
 QUIET_CORES = 0.3
 """A label round is timed on a quiet machine where other processes took at most this many
 cores' worth of CPU (or a VM's steal) while it ran."""
@@ -219,8 +221,8 @@ def test_fit_and_label_time_at_full_size(
     (timed where no other process held a core meanwhile, measured from ``/proc/stat``); both
     scaled by how much slower one core is here.
 
-    The fit runs on one torch thread (bit-for-bit repeatable), so its time is set by one core's
-    speed: it is judged where one core multiplies fp32 matrices at 80 % of the reference
+    The fit runs on one torch thread (bit-for-bit repeatable), the next step's teacher on a
+    second, so its time is set by one core's speed: it is judged where one core multiplies fp32 matrices at 80 % of the reference
     machine's rate (:data:`REFERENCE_GFLOPS`) or more, against 60 s scaled by how much slower
     it is; a slower machine prints its figures and skips the judgement, saying why."""
     scene = scene_maker(508, 500, dim=472, noise=1.5)
@@ -233,7 +235,7 @@ def test_fit_and_label_time_at_full_size(
     load = os.getloadavg()[0]
     with capsys.disabled():
         print(
-            f"\nstego fit, N=500 D=472 32x32, fit on 1 torch thread: {wall:.1f} s wall, "
+            f"\nstego fit, N=500 D=472 32x32, fit on 1 torch thread + the teacher's: {wall:.1f} s wall, "
             f"{cpu:.1f} s CPU (load {load:.1f}); label on 2 threads, best of 200 (other "
             "processes' cores): " + ", ".join(f"{b * 1e3:.2f} ms ({o:.2f})" for b, o in rounds)
         )
