@@ -21,8 +21,9 @@ class Embedding(ABC):
     """Maps backbone features ``(M, D)`` of patches to unit vectors ``(M, C)``."""
 
     @abstractmethod
-    def fit(self, features: torch.Tensor, generator: torch.Generator) -> None:
-        """Learn from a sample of feature grids ``(N, D, h, w)``."""
+    def fit(self, features: torch.Tensor, generator: torch.Generator, threads: int = 1) -> None:
+        """Learn from a sample of feature grids ``(N, D, h, w)`` on up to ``threads`` threads
+        (the result is the same whatever the count)."""
 
     @abstractmethod
     def directions(self, points: torch.Tensor) -> torch.Tensor:
@@ -53,7 +54,7 @@ class FeatureEmbedding(Embedding):
     def __init__(self, config: StegoConfig) -> None:
         self.config = config
 
-    def fit(self, features: torch.Tensor, generator: torch.Generator) -> None:
+    def fit(self, features: torch.Tensor, generator: torch.Generator, threads: int = 1) -> None:
         """Nothing to learn."""
 
     def directions(self, points: torch.Tensor) -> torch.Tensor:
@@ -76,8 +77,8 @@ class StegoEmbedding(Embedding):
         self.head: SegmentationHead | None = None
         self._folded: FoldedHead | None = None
 
-    def fit(self, features: torch.Tensor, generator: torch.Generator) -> None:
-        self._use(train_head(features, self.config, generator))
+    def fit(self, features: torch.Tensor, generator: torch.Generator, threads: int = 1) -> None:
+        self._use(train_head(features, self.config, generator, threads=threads))
 
     def _use(self, head: SegmentationHead) -> None:
         self.head = head.eval()

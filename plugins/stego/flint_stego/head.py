@@ -145,15 +145,16 @@ def channel_dropout_(feats: torch.Tensor, p: float, generator: torch.Generator) 
 
 
 def train_head(
-    features: torch.Tensor, config: StegoConfig, generator: torch.Generator
+    features: torch.Tensor, config: StegoConfig, generator: torch.Generator, *, threads: int = 1
 ) -> SegmentationHead:
     """A head trained on ``features`` (N, D, h, w) with STEGO's correspondence loss: each step
     samples ``feature_samples``² patches of ``batch_size`` frames and of one k-NN frame each.
 
     The teacher (the feature correlations, no gradient) of step k + 1 is computed on a second
     thread while step k's gradient is: its inputs are drawn, in the generator's order, as soon
-    as step k's are. The same operations on the same tensors as one thread doing it all, so the
-    same weights bit for bit; with one CPU the teacher is computed in line."""
+    as step k's are, where ``threads`` >= 2 and this process may use two CPUs. The same
+    operations on the same tensors as one thread doing it all, so the same weights bit for bit;
+    otherwise the teacher is computed in line."""
     n, d = features.shape[:2]
     points = patch_major(features)
     head = new_head(d, config)
@@ -161,7 +162,7 @@ def train_head(
     nns = nearest_frames(features, config.num_neighbors)
     optimiser = torch.optim.Adam(head.parameters(), lr=config.lr)
     head.train()
-    with _teacher_thread() as submit:
+    with _teacher_thread(threads) as submit:
         steps = (
             draw_step(head, points, frames, nns, config, generator)
             for frames in _batches(n, config, generator)
@@ -248,10 +249,11 @@ def _with_teacher(
 
 
 @contextmanager
-def _teacher_thread() -> Iterator[Callable[..., Future[Teacher]]]:
-    """A submit function: a second thread at the caller's torch thread count where this
-    process may use two CPUs or more, else a call in line that returns a finished future."""
-    if available_cpus() < 2:
+def _teacher_thread(threads: int) -> Iterator[Callable[..., Future[Teacher]]]:
+    """A submit function: a second thread at the caller's torch thread count where ``threads``
+    and the CPUs this process may use are two or more, else a call in line that returns a
+    finished future."""
+    if threads < 2 or available_cpus() < 2:
 
         def now(fn: Callable[..., Teacher], *args: object, **kwargs: object) -> Future[Teacher]:
             done: Future[Teacher] = Future()

@@ -50,18 +50,20 @@ class StegoStrategy(LabelStrategy):
         the same sample and ``seed`` give the same state, in any process: the fit runs on one
         torch thread (float sums in another order would give other weights; the small head
         trains as fast on one thread, and far faster when another process takes a core), the
-        next step's teacher on a second one where there is a second CPU (same bits either way,
+        next step's teacher on a second one where torch may use two threads now (``threads``,
+        or what the thread governor leaves) and there are two CPUs (same bits either way,
         :func:`~flint_stego.head.train_head`)."""
+        threads = torch.get_num_threads()
         with torch_threads(1):
-            self._fit(features)
+            self._fit(features, threads)
 
-    def _fit(self, features: torch.Tensor) -> None:
+    def _fit(self, features: torch.Tensor, threads: int) -> None:
         features = _check_sample(features)
         generator = torch.Generator().manual_seed(self.config.seed)
         if len(features) > self.config.fit_frames:
             keep = torch.randperm(len(features), generator=generator)[: self.config.fit_frames]
             features = features[keep.sort().values]
-        self.embedding.fit(features, generator)
+        self.embedding.fit(features, generator, threads)
         points = self.embedding.embed(_sample_patches(features, self.config, generator))
         if len(points) < self.config.clusters:
             raise ConfigError(

@@ -217,12 +217,24 @@ def test_the_teacher_on_a_second_thread_trains_the_same_head_bit_for_bit(
         code_dim=5, hidden_dim=8, batch_size=4, feature_samples=3, epochs=3, neg_samples=2
     )
     heads = {}
-    for cpus in (2, 1):
+    threads = []
+    pool = head_module.ThreadPoolExecutor
+
+    def counting(*args: object, **kwargs: object) -> object:
+        threads.append(1)
+        return pool(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(head_module, "ThreadPoolExecutor", counting)
+    for cpus, allowed in ((2, 2), (1, 2), (2, 1)):
         monkeypatch.setattr(head_module, "available_cpus", lambda cpus=cpus: cpus)
         with torch_threads(1):
-            trained = head_module.train_head(features, config, torch.Generator().manual_seed(0))
-        heads[cpus] = trained.state_dict()
-    assert heads[2].keys() == heads[1].keys()
-    assert all(torch.equal(heads[2][k], heads[1][k]) for k in heads[2])
+            trained = head_module.train_head(
+                features, config, torch.Generator().manual_seed(0), threads=allowed
+            )
+        heads[cpus, allowed] = trained.state_dict()
+    assert threads == [1], "a second thread only with two CPUs and two threads allowed"
+    for other in ((1, 2), (2, 1)):
+        assert heads[2, 2].keys() == heads[other].keys()
+        assert all(torch.equal(heads[2, 2][k], heads[other][k]) for k in heads[2, 2])
     untrained = head_module.new_head(24, config).state_dict()
-    assert not torch.equal(heads[2]["linear.weight"], untrained["linear.weight"])
+    assert not torch.equal(heads[2, 2]["linear.weight"], untrained["linear.weight"])
