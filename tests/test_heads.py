@@ -73,9 +73,14 @@ def test_checkpoint_round_trip(tmp_path) -> None:
     meta = HeadMetadata("fake", 24, "traj", training={"lr": 1e-4}, dataset_fingerprint="abc")
     path = save_head(tmp_path / "h.safetensors", head.mlp, meta)
     loaded = load_head(path, backbone_id="fake", feature_dim=24)
+    saved, restored = head.mlp.state_dict(), loaded.mlp.state_dict()
+    assert saved.keys() == restored.keys()
+    assert all(torch.equal(saved[k], restored[k]) for k in saved)  # the weights, bit for bit
     feats = torch.randn(2, 24, 3, 3)
     with torch.no_grad():
-        assert torch.equal(loaded.logits(feats), head.logits(feats))
+        # not bit-equal: the loaded head's weights are frozen (no grad), and on some CPUs (a
+        # Zen 4 here) torch's linear layer takes another kernel for them, 1e-7 apart
+        torch.testing.assert_close(loaded.logits(feats), head.logits(feats), rtol=0, atol=1e-6)
     assert loaded.strategy == "traj"
     assert read_metadata(path).training == {"lr": 1e-4}
     assert loaded.metadata["flint_version"]
