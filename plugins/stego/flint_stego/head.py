@@ -262,6 +262,14 @@ def _teacher_thread(threads: int) -> Iterator[Callable[..., Future[Teacher]]]:
 
         yield now
         return
-    threads = torch.get_num_threads()
-    with ThreadPoolExecutor(1, initializer=torch.set_num_threads, initargs=(threads,)) as pool:
+    caller = torch.get_num_threads()
+    with ThreadPoolExecutor(1, initializer=_set_threads, initargs=(caller,)) as pool:
         yield pool.submit
+
+
+def _set_threads(count: int) -> None:
+    """Fix this thread's torch thread count. A thread's first torch call sets its count from the
+    last one set anywhere in the process, so that call is made first (else another thread's
+    ``set_num_threads`` before this thread's first operator would decide its count)."""
+    torch.get_num_threads()
+    torch.set_num_threads(count)

@@ -222,9 +222,10 @@ def test_fit_and_label_time_at_full_size(
     scaled by how much slower one core is here.
 
     The fit runs on one torch thread (bit-for-bit repeatable), the next step's teacher on a
-    second, so its time is set by one core's speed: it is judged where one core multiplies fp32 matrices at 80 % of the reference
-    machine's rate (:data:`REFERENCE_GFLOPS`) or more, against 60 s scaled by how much slower
-    it is; a slower machine prints its figures and skips the judgement, saying why."""
+    second, so its time is set by one core's speed: it is judged where one core multiplies fp32
+    matrices at 80 % of the reference machine's rate (:data:`REFERENCE_GFLOPS`) or more, against
+    60 s scaled by how much slower it is; a slower machine prints its figures and skips the
+    judgement, saying why."""
     scene = scene_maker(508, 500, dim=472, noise=1.5)
     strategy = StegoStrategy()
     with torch_threads(2):
