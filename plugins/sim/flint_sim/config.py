@@ -299,8 +299,8 @@ class DriverConfig:
     """Drifted off a detour's path, plan the way back onto it a few metres on and drive the
     rest of the detour (off: give the detour up for the way back to the trail). On, the
     10-minute audit's logs drive 0.55 / 0.57 of the corridor off the trail in meadow and arid
-    (0.34 off), but their layout baselines get easier (prior map 0.816 / 0.831 against 0.797 /
-    0.797; plugins/sim/README.md), so it is off by default."""
+    (0.34 / 0.34 with it off), but their layout baselines get easier (prior map 0.816 / 0.831
+    against 0.797 / 0.797; plugins/sim/README.md), so it is off by default."""
 
 
 @dataclass

@@ -706,7 +706,10 @@ class Demonstrator:
                 return self._hold()
         if self.path is not None:
             if self._deviation(xy) > MAX_DEVIATION_M:
-                self._resume(xy, i) if self.cfg.resume_detours else self._rejoin(xy, i)
+                if self.cfg.resume_detours:
+                    self._resume(xy, i)
+                else:
+                    self._rejoin(xy, i)
             omega = self._path_step(xy, yaw, self.v) if self.path is not None else None
             if omega is not None:
                 self.held = 0

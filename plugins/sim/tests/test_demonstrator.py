@@ -338,6 +338,24 @@ def _gap_layout() -> Layout:
     return _dirt_layout(banks, np.stack([x, np.zeros_like(x)], axis=1), np.abs(gy))
 
 
+def _in_gap_mouth(yaw: float) -> np.ndarray:
+    """The base position at ``yaw`` that puts the footprint's front-left corner in the gap's
+    mouth, 11 cm from the corner of the left bank."""
+    corner = np.array([0.5 * FOOTPRINT_M[0], 0.5 * FOOTPRINT_M[1]])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([_GAP_X[0] - 0.05, _GAP_HALF_M - 0.10]) - np.array(
+        [c * corner[0] - s * corner[1], s * corner[0] + c * corner[1]]
+    )
+
+
+def _pose(xy: np.ndarray, yaw: float) -> np.ndarray:
+    """The 4x4 base pose at ``xy`` heading ``yaw``."""
+    T = np.eye(4)
+    T[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    T[:2, 3] = xy
+    return T
+
+
 def _bank_gap(xy: np.ndarray, yaw: float) -> float:
     """Metres from the footprint to the mud banks (negative: in one), from the geometry (a
     dense grid over the chassis), not from the texel grid."""
@@ -359,21 +377,13 @@ def test_a_robot_stuck_at_a_narrow_gap_backs_up_turns_and_drives_through() -> No
     cfg = DriverConfig(detours_per_minute=0.0, stops_per_minute=0.0)
     driver = Demonstrator(layout, cfg, np.random.default_rng(0), 0.1)
     yaw = 0.5  # 29 degrees off the trail, towards the left bank
-    # the front-left corner in the gap's mouth, 11 cm from the corner of the left bank
-    corner = np.array([0.5 * FOOTPRINT_M[0], 0.5 * FOOTPRINT_M[1]])
-    c, s = np.cos(yaw), np.sin(yaw)
-    xy = np.array([_GAP_X[0] - 0.05, _GAP_HALF_M - 0.10]) - np.array(
-        [c * corner[0] - s * corner[1], s * corner[0] + c * corner[1]]
-    )
+    xy = _in_gap_mouth(yaw)
     start = _bank_gap(xy, yaw)
     assert 0.0 < start < GUARD_MARGIN_M, start
     stood = 0
     closest = start
     for _ in range(900):  # 90 s at 10 Hz, the unicycle exactly
-        T = np.eye(4)
-        T[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
-        T[:2, 3] = xy
-        cmd = driver.command(T)
+        cmd = driver.command(_pose(xy, yaw))
         stood += cmd == Command(0.0, 0.0)
         poses, yaws = rollout(xy, yaw, cmd, 0.1)
         xy, yaw = poses[-1], float(yaws[-1])
@@ -459,17 +469,10 @@ def test_a_robot_with_no_way_on_is_given_the_held_guard() -> None:
     driver.planner.plan = lambda *_: None  # type: ignore[method-assign]  # no way on
     driver.next_recovery = np.inf  # and no manoeuvre
     yaw = 0.5
-    corner = np.array([0.5 * FOOTPRINT_M[0], 0.5 * FOOTPRINT_M[1]])
-    c, s = np.cos(yaw), np.sin(yaw)
-    xy = np.array([_GAP_X[0] - 0.05, _GAP_HALF_M - 0.10]) - np.array(
-        [c * corner[0] - s * corner[1], s * corner[0] + c * corner[1]]
-    )
+    xy = _in_gap_mouth(yaw)
     start, closest = xy.copy(), _bank_gap(xy, yaw)
     for _ in range(300):
-        T = np.eye(4)
-        T[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
-        T[:2, 3] = xy
-        cmd = driver.command(T)
+        cmd = driver.command(_pose(xy, yaw))
         poses, yaws = rollout(xy, yaw, cmd, 0.1)
         xy, yaw = poses[-1], float(yaws[-1])
         closest = min(closest, _bank_gap(xy, yaw))

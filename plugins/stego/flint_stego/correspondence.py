@@ -31,6 +31,11 @@ def correlation(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return torch.bmm(a, b.reshape(n, t * q, c).transpose(1, 2)).view(n, -1, t, q)
 
 
+def partner_index(b: int, offsets: list[int]) -> torch.Tensor:
+    """(B, T) int64: the frame (i + offsets[t]) mod B that is frame i's partner set t."""
+    return (torch.arange(b)[:, None] + torch.tensor(offsets)) % b
+
+
 def cyclic_partners(x: torch.Tensor, offsets: list[int]) -> torch.Tensor:
     """(B, T, P, C) partner sets of points ``x`` (B, P, C): set t of frame i holds the points of
     frame (i + offsets[t]) mod B. Offsets 0, 1, ..., T - 1 (T <= B) are read as overlapping
@@ -38,8 +43,7 @@ def cyclic_partners(x: torch.Tensor, offsets: list[int]) -> torch.Tensor:
     the teacher, without gradient: a window view's backward would be a slow scatter)."""
     b, t = len(x), len(offsets)
     if offsets != list(range(t)) or t > b or x.requires_grad:
-        index = (torch.arange(b)[:, None] + torch.tensor(offsets)) % b
-        return x[index]
+        return x[partner_index(b, offsets)]
     frames = torch.cat([x, x[: t - 1]]) if t > 1 else x.contiguous()
     step = frames.stride(0)
     return frames.as_strided((b, t, *x.shape[1:]), (step, step, *frames.stride()[1:]))
@@ -125,8 +129,7 @@ def student_loss(
     frame-with-itself and negative pairings are evaluated together, as one batched product."""
     c1, c2 = F.normalize(codes, dim=2), F.normalize(codes_nn, dim=2)
     b, t = len(codes), teacher.own.shape[2]
-    offsets = pairing_offsets(b, t - 1)
-    partners = (torch.arange(b)[:, None] + torch.tensor(offsets)) % b  # (B, T)
+    partners = partner_index(b, pairing_offsets(b, t - 1))
     own = pairing_losses(teacher.own, c1, c1[partners], zero_clamp=zero_clamp)
     near = pairing_losses(teacher.near, c1, c2[:, None], zero_clamp=zero_clamp)[0]
     loss = intra.weight * own[0] + inter.weight * near

@@ -123,7 +123,7 @@ def patch_major(features: torch.Tensor) -> torch.Tensor:
     together, so gathering random patches reads whole rows. Transposed a frame at a time (one
     frame's grid stays in cache: four times faster than one permuted copy of the whole sample)."""
     n, d, h, w = features.shape
-    out = torch.empty(n, h * w, d, dtype=features.dtype)
+    out = torch.empty(n, h * w, d, dtype=features.dtype, device=features.device)
     for frame, grid in zip(out, features.reshape(n, d, h * w), strict=True):
         frame.copy_(grid.T)
     return out
@@ -162,21 +162,30 @@ def train_head(
     nns = nearest_frames(features, config.num_neighbors)
     optimiser = torch.optim.Adam(head.parameters(), lr=config.lr)
     head.train()
+    terms = _terms(config)
     with _teacher_thread(threads) as submit:
+
+        def with_teacher(step: Step | None) -> tuple[Step, Future[Teacher]] | None:
+            """``step`` and its teacher, under way."""
+            if step is None:
+                return None
+            opts = {"neg_samples": config.neg_samples, "pointwise": config.pointwise}
+            return step, submit(teach, *step.signal, **opts, **terms)
+
         steps = (
             draw_step(head, points, frames, nns, config, generator)
             for frames in _batches(n, config, generator)
         )
-        ahead = _with_teacher(next(steps, None), config, submit)
+        ahead = with_teacher(next(steps, None))
         while ahead is not None:
             step, teacher = ahead
-            ahead = _with_teacher(next(steps, None), config, submit)
+            ahead = with_teacher(next(steps, None))
             loss = student_loss(
                 teacher.result(),
                 head(step.inputs[0]),
                 head(step.inputs[1]),
                 zero_clamp=config.zero_clamp,
-                **_terms(config),
+                **terms,
             )
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
@@ -230,22 +239,6 @@ def _terms(c: StegoConfig) -> dict[str, Term]:
         "inter": Term(c.pos_inter_weight, c.pos_inter_shift),
         "negative": Term(c.neg_inter_weight, c.neg_inter_shift),
     }
-
-
-def _with_teacher(
-    step: Step | None, config: StegoConfig, submit: Callable[..., Future[Teacher]]
-) -> tuple[Step, Future[Teacher]] | None:
-    """``step`` and its teacher, under way."""
-    if step is None:
-        return None
-    teacher = submit(
-        teach,
-        *step.signal,
-        neg_samples=config.neg_samples,
-        pointwise=config.pointwise,
-        **_terms(config),
-    )
-    return step, teacher
 
 
 @contextmanager

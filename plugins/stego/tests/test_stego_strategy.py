@@ -236,7 +236,8 @@ def test_fit_and_label_time_at_full_size(
     load = os.getloadavg()[0]
     with capsys.disabled():
         print(
-            f"\nstego fit, N=500 D=472 32x32, fit on 1 torch thread + the teacher's: {wall:.1f} s wall, "
+            "\nstego fit, N=500 D=472 32x32, fit on 1 torch thread + the teacher's: "
+            f"{wall:.1f} s wall, "
             f"{cpu:.1f} s CPU (load {load:.1f}); label on 2 threads, best of 200 (other "
             "processes' cores): " + ", ".join(f"{b * 1e3:.2f} ms ({o:.2f})" for b, o in rounds)
         )
