@@ -326,6 +326,12 @@ class RecordConfig:
     overwrite: bool = False
     render: bool = True
     """Without rendering only odometry, tf, cmd_vel and hazards are written (fast trajectories)."""
+    render_processes: int = 2
+    """Processes that shoot the frames in turn while this one drives on and develops them
+    (``flint_sim.render_process``: pybullet's renderer is single-threaded). 1 gives this
+    process's own frames byte for byte; 2 or more differ from them by one grey level in a few
+    pixels of about one frame in a hundred (the renderer's colours depend a little on the frame
+    it drew before), the same on every machine; 0: this process shoots them."""
     start_stamp_s: int = 1_700_000_000
     """Stamp of the first message: fixed, so equal seeds give byte-identical bags."""
     world: WorldConfig = field(default_factory=WorldConfig)
@@ -344,6 +350,11 @@ class RecordConfig:
         if not self.duration > 0:
             raise ConfigError(
                 f"sim record needs duration > 0 simulated seconds, got {self.duration}"
+            )
+        if self.render_processes < 0:
+            raise ConfigError(
+                f"sim record needs render_processes >= 0 (0: render in this process), got "
+                f"{self.render_processes}"
             )
 
 

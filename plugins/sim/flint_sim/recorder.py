@@ -65,6 +65,7 @@ def open_simulation(cfg: RecordConfig) -> Simulation:
         physics=cfg.physics,
         driver=cfg.driver,
         start_stamp_ns=cfg.start_stamp_s * 1_000_000_000,
+        render_processes=cfg.render_processes if cfg.render else 0,
     )
 
 

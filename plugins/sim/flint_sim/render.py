@@ -96,6 +96,29 @@ class Rendered:
     T_world_camera: np.ndarray
 
 
+@dataclass(frozen=True)
+class Shot:
+    """What the tiny renderer is asked for one frame (picklable: a render process takes it)."""
+
+    T_wc: np.ndarray
+    """Camera pose in the world (optical frame)."""
+    light: Lighting
+    sward: np.ndarray | None
+    """Which tall-grass sward tiles are in view (None: the world has no sward)."""
+
+
+@dataclass
+class RawFrame:
+    """The tiny renderer's buffers of one frame, ``(H, W, …)``."""
+
+    rgba: np.ndarray
+    """uint8 colour with alpha."""
+    zbuf: np.ndarray
+    """The renderer's non-linear depth buffer."""
+    seg: np.ndarray
+    """int32 body id per pixel, -1 where nothing was hit."""
+
+
 @dataclass
 class _Buffers:
     """Per-frame intermediate images shared by the labelling and shading steps."""
@@ -197,34 +220,47 @@ class CameraRig:
         gets shadows, wet reflections, texel filtering and the camera's photometrics as
         configured. Without it, the renderer's colours with sky and haze only: the image the
         texture and geometry checks compare against.
+
+        The same as :meth:`develop` of :meth:`shoot` of :meth:`shot`: a render process
+        (``flint_sim.render_process``) shoots in another process and this one develops.
         """
-        T_wc = T_world_base @ self.T_base_camera
-        rgb, b = self._raw(T_wc, light)
-        semantic, instance = self._labels(b, T_wc)
-        if t_s is not None:
-            rgb = self._light_effects(rgb, b, semantic, light, T_world_base, T_wc)
-        rgb = self._shade(rgb, b)
-        if t_s is not None:
-            rgb = self._camera_effects(rgb, b, t_s, speed_mps, yaw_rate)
-        traversable = traversable_of(semantic)
-        return Rendered(to_uint8(rgb), semantic, instance, traversable, b.depth, T_wc)
+        shot = self.shot(T_world_base, light)
+        return self.develop(
+            self.shoot(shot), shot, T_world_base, t_s=t_s, speed_mps=speed_mps, yaw_rate=yaw_rate
+        )
+
+    def shot(self, T_world_base: np.ndarray, light: Lighting) -> Shot:
+        """What the tiny renderer is asked for the view from ``T_world_base``."""
+        return self._shot(T_world_base @ self.T_base_camera, light)
 
     def _raw(self, T_wc: np.ndarray, light: Lighting) -> tuple[np.ndarray, _Buffers]:
-        """The tiny renderer's float32 RGB and the buffers labelling and shading need.
+        """The renderer's float32 RGB and the buffers of the view from camera pose ``T_wc``,
+        shot in this process."""
+        return self._buffers(self.shoot(self._shot(T_wc, light)), T_wc)
+
+    def _shot(self, T_wc: np.ndarray, light: Lighting) -> Shot:
+        sward = None
+        if self.scene.grass_bodies:
+            m = self.model
+            sward = tiles_in_view(
+                self.scene.grass_boxes, T_wc, m.K, m.width, m.height, self.cfg.near_m
+            )
+        return Shot(T_wc, light, sward)
+
+    def shoot(self, shot: Shot) -> RawFrame:
+        """The tiny renderer's image of ``shot`` in this rig's scene (where the robot stands
+        now).
 
         ``shadow=0`` always: the renderer's shadow map does not cover this world (see
         ``flint_sim.shadows``), ``camera.shadows`` casts the simulator's own.
         """
-        if self.scene.grass_bodies:
-            m = self.model
-            view = tiles_in_view(
-                self.scene.grass_boxes, T_wc, m.K, m.width, m.height, self.cfg.near_m
-            )
-            self.scene.show_sward(view)
+        if shot.sward is not None:
+            self.scene.show_sward(shot.sward)
+        light = shot.light
         _, _, rgba, zbuf, seg = p.getCameraImage(
             self.model.width,
             self.model.height,
-            view_matrix(T_wc),
+            view_matrix(shot.T_wc),
             self._projection,
             lightDirection=list(light.direction),
             lightColor=list(light.colour),
@@ -236,13 +272,44 @@ class CameraRig:
             physicsClientId=self.scene.client,
         )
         h, w = self.model.height, self.model.width
-        seg = np.asarray(seg).reshape(h, w)
+        return RawFrame(
+            np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4),
+            np.asarray(zbuf).reshape(h, w),
+            np.asarray(seg).reshape(h, w),
+        )
+
+    def develop(
+        self,
+        raw: RawFrame,
+        shot: Shot,
+        T_world_base: np.ndarray,
+        *,
+        t_s: float | None = None,
+        speed_mps: float = 0.0,
+        yaw_rate: float = 0.0,
+    ) -> Rendered:
+        """The frame and its labels from the renderer's ``raw`` image of ``shot`` (see
+        :meth:`render`). Frames must be developed in time order: each draws its sensor noise."""
+        T_wc, light = shot.T_wc, shot.light
+        rgb, b = self._buffers(raw, T_wc)
+        semantic, instance = self._labels(b, T_wc)
+        if t_s is not None:
+            rgb = self._light_effects(rgb, b, semantic, light, T_world_base, T_wc)
+        rgb = self._shade(rgb, b)
+        if t_s is not None:
+            rgb = self._camera_effects(rgb, b, t_s, speed_mps, yaw_rate)
+        traversable = traversable_of(semantic)
+        return Rendered(to_uint8(rgb), semantic, instance, traversable, b.depth, T_wc)
+
+    def _buffers(self, raw: RawFrame, T_wc: np.ndarray) -> tuple[np.ndarray, _Buffers]:
+        """The renderer's float32 RGB and the buffers labelling and shading need."""
+        seg = raw.seg
         sky = seg < 0
-        depth = linear_depth(np.asarray(zbuf).reshape(h, w), self.cfg.near_m, self.cfg.far_m)
+        depth = linear_depth(raw.zbuf, self.cfg.near_m, self.cfg.far_m)
         depth = np.where(sky, np.float32(np.inf), depth.astype(np.float32))
         dirs = self._rays.rays @ T_wc[:3, :3].T.astype(np.float32)
         elevation = dirs[..., 2] / self._ray_norm
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3].astype(np.float32)
+        rgb = raw.rgba[..., :3].astype(np.float32)
         return rgb, _Buffers(seg, sky, depth, dirs, elevation)
 
     def _labels(self, b: _Buffers, T_wc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -50,6 +50,16 @@ def pose_matrix(position: tuple[float, ...], quaternion: tuple[float, ...]) -> n
     return T
 
 
+@dataclass(frozen=True)
+class RobotState:
+    """Where a Husky's links are: the base's pose (pybullet's, ``base_footprint``) and the
+    wheels' angles; enough to stand a copy of it the same way in another client."""
+
+    position: tuple[float, ...]
+    orientation: tuple[float, ...]
+    wheels: tuple[float, ...]
+
+
 @dataclass
 class WheelCommand:
     """Wheel angular velocities (rad/s) for the left and right sides."""
@@ -99,6 +109,23 @@ class Husky:
             forces=[MAX_WHEEL_TORQUE_NM] * 4,
             physicsClientId=self.client,
         )
+
+    def state(self) -> RobotState:
+        """This robot's pose and wheel angles now (see :meth:`stand`)."""
+        position, orientation = p.getBasePositionAndOrientation(
+            self.body, physicsClientId=self.client
+        )
+        joints = p.getJointStates(self.body, self.wheels, physicsClientId=self.client)
+        return RobotState(tuple(position), tuple(orientation), tuple(j[0] for j in joints))
+
+    def stand(self, state: RobotState) -> None:
+        """Put this robot's links where ``state`` says (at rest): for rendering a copy of a
+        robot that drives in another client."""
+        p.resetBasePositionAndOrientation(
+            self.body, state.position, state.orientation, physicsClientId=self.client
+        )
+        for joint, angle in zip(self.wheels, state.wheels, strict=True):
+            p.resetJointState(self.body, joint, angle, physicsClientId=self.client)
 
     def T_world_base(self) -> np.ndarray:
         """Pose of base_link in the world."""

@@ -8,7 +8,9 @@ change to the driver does not reshuffle the world.
 
 from __future__ import annotations
 
+import contextlib
 import zlib
+from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -19,7 +21,8 @@ from flint.core.errors import ConfigError
 from flint_sim.config import CameraConfig, DriverConfig, PhysicsConfig, WorldConfig
 from flint_sim.demonstrator import Command, Demonstrator, footprint_points, on_traversable
 from flint_sim.ontology import CLASSES, C, as_metadata, lut
-from flint_sim.render import CameraRig, Rendered, lighting_at, sun_lighting
+from flint_sim.render import CameraRig, RawFrame, Rendered, Shot, lighting_at, sun_lighting
+from flint_sim.render_process import RenderPool, RenderProcessError, WorldSpec
 from flint_sim.robot import BASE_HEIGHT_M, HUSKY_GEOMETRY, Husky
 from flint_sim.scene import Scene, build_scene, quiet_stdout
 from flint_sim.terrain import Layout, generate_layout
@@ -55,6 +58,18 @@ class CameraSample:
     stamp_ns: int
     rendered: Rendered
     T_odom_base: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """A camera frame asked for and not yet developed: when, from where, and the shot."""
+
+    stamp_ns: int
+    T_world_base: np.ndarray
+    t_s: float
+    speed_mps: float
+    yaw_rate: float
+    shot: Shot
 
 
 Sample = CmdSample | OdomSample | CameraSample
@@ -96,9 +111,34 @@ class Simulation:
         driver: DriverConfig | None = None,
         start_stamp_ns: int = 0,
         controller: Controller | None = None,
+        render_processes: int = 0,
     ) -> None:
+        """``render_processes`` > 0: shoot the camera's frames in that many other processes, in
+        turn, while this one drives on (``flint_sim.render_process``; the same frames, byte for
+        byte). Only for a controller that does not look at the frames: :meth:`run` yields each
+        one that many camera periods late."""
         self.world, self.seed = world, seed
         self.physics = physics or PhysicsConfig()
+        self._renderer: RenderPool | None = None
+        if render_processes > 0 and camera is not None:
+            # started first, so that they build their copies of the world while this builds its own
+            spec = WorldSpec(world, seed, camera, self.physics, driver or DriverConfig())
+            self._renderer = RenderPool(spec, render_processes)
+        try:
+            self._build(world, seed, camera, driver, start_stamp_ns, controller)
+        except BaseException:
+            self.close()
+            raise
+
+    def _build(
+        self,
+        world: WorldConfig,
+        seed: int,
+        camera: CameraConfig | None,
+        driver: DriverConfig | None,
+        start_stamp_ns: int,
+        controller: Controller | None,
+    ) -> None:
         hz = self.physics.physics_hz
         self.control_div = _divider(hz, self.physics.control_hz, "control_hz")
         self.odom_div = _divider(hz, self.physics.odom_hz, "odom_hz")
@@ -205,8 +245,50 @@ class Simulation:
         With ``render=False`` the camera is skipped (fast driving, e.g. between preview shots).
         """
         end = self.tick + round(duration_s * self.physics.physics_hz)
+        if render and self.rig is not None and self._renderer is not None:
+            yield from self._run_beside(self._renderer, end)
+            return
         while self.tick < end:
             yield from self._step(render and self.rig is not None)
+
+    def _run_beside(self, renderer: RenderPool, end: int) -> Iterator[Sample]:
+        """:meth:`run` with the frames shot by the render processes: while they shoot frames
+        k to k+n-1, this process drives on to frame k+n; the samples after a frame wait for it,
+        so everything comes in :meth:`run`'s order. Each tick is stepped before its samples are
+        yielded: a caller that stops part-way leaves no tick half done (and reads the
+        simulation's state ahead of the samples: it drives on past the frames in flight)."""
+        frames: deque[tuple[_Frame, list[Sample]]] = deque()
+        before: list[Sample] = []  # the samples before the first frame
+        try:
+            while self.tick < end:
+                k = self.tick
+                waiting = frames[-1][1] if frames else before
+                if k % self.control_div == 0:
+                    waiting.append(self._control())
+                if k % self.odom_div == 0:
+                    waiting.append(self._odometry())
+                ready: list[Sample] = []
+                if k % self.camera_div == 0:
+                    frame = self._frame()
+                    renderer.submit(self.robot.state(), frame.shot)
+                    frames.append((frame, []))
+                    ready, before = before, []
+                    if len(frames) > renderer.size:
+                        ready += self._oldest(frames, renderer)
+                self._advance()
+                yield from ready
+            yield from before
+            while frames:
+                yield from self._oldest(frames, renderer)
+        finally:  # a caller that stops early leaves no frame in flight for the next run
+            with contextlib.suppress(RenderProcessError):
+                renderer.drain()
+
+    def _oldest(
+        self, frames: deque[tuple[_Frame, list[Sample]]], renderer: RenderPool
+    ) -> list[Sample]:
+        frame, after = frames.popleft()
+        return [self._developed(frame, renderer.receive()), *after]
 
     def _step(self, render: bool) -> Iterator[Sample]:
         k = self.tick
@@ -216,6 +298,9 @@ class Simulation:
             yield self._odometry()
         if render and k % self.camera_div == 0:
             yield self.render()
+        self._advance()
+
+    def _advance(self) -> None:
         p.stepSimulation(physicsClientId=self.scene.client)
         self.tick += 1
 
@@ -244,13 +329,30 @@ class Simulation:
         """Render the camera now (also usable between runs, e.g. for previews)."""
         if self.rig is None:
             raise ConfigError("this simulation has no camera; pass camera=CameraConfig(...)")
+        frame = self._frame()
+        assert self.rig is not None
+        return self._developed(frame, self.rig.shoot(frame.shot))
+
+    def _frame(self) -> _Frame:
+        """The camera frame due now: the robot's pose and twist, and the renderer's shot."""
+        assert self.rig is not None
         T = self.robot.T_world_base()
         light = lighting_at(self.light, self.light_phase, self.time_s)
         lin, ang = self.robot.body_twist()
-        rendered = self.rig.render(
-            T, light, t_s=self.time_s, speed_mps=float(lin[0]), yaw_rate=float(ang[2])
+        shot = self.rig.shot(T, light)
+        return _Frame(self.stamp_ns, T, self.time_s, float(lin[0]), float(ang[2]), shot)
+
+    def _developed(self, frame: _Frame, raw: RawFrame) -> CameraSample:
+        assert self.rig is not None
+        rendered = self.rig.develop(
+            raw,
+            frame.shot,
+            frame.T_world_base,
+            t_s=frame.t_s,
+            speed_mps=frame.speed_mps,
+            yaw_rate=frame.yaw_rate,
         )
-        return CameraSample(self.stamp_ns, rendered, T)
+        return CameraSample(frame.stamp_ns, rendered, frame.T_world_base)
 
     def metadata(self) -> dict[str, object]:
         """World facts recorded with every log: seed, biome, ontology and trail length."""
@@ -268,7 +370,11 @@ class Simulation:
         }
 
     def close(self) -> None:
-        self.scene.close()
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if hasattr(self, "scene"):
+            self.scene.close()
 
     def __enter__(self) -> Simulation:
         return self
