@@ -329,9 +329,9 @@ class RecordConfig:
     render_processes: int = 2
     """Processes that shoot the frames in turn while this one drives on and develops them
     (``flint_sim.render_process``: pybullet's renderer is single-threaded). 1 gives this
-    process's own frames byte for byte; 2 or more differ from them by one grey level in a few
-    pixels of about one frame in a hundred (the renderer's colours depend a little on the frame
-    it drew before), the same on every machine; 0: this process shoots them."""
+    process's own frames byte for byte; with 2 or more a few pixels of 0.4-2.2 % of the frames
+    differ from them by a grey level or two (the renderer's colours depend a little on the
+    frame it drew before), the same on every machine; 0: this process shoots them."""
     start_stamp_s: int = 1_700_000_000
     """Stamp of the first message: fixed, so equal seeds give byte-identical bags."""
     world: WorldConfig = field(default_factory=WorldConfig)

@@ -32,13 +32,16 @@ class RecordStats:
     setup_s: float = 0.0
     """Wall time to generate and build the world."""
     camera_s: float = 0.0
-    """Wall time spent simulating, rendering and labelling (everything but the bag)."""
+    """Wall time spent simulating, rendering and labelling (everything but the bag), waiting
+    for the render processes included."""
     write_s: float = 0.0
     """Wall time spent serialising and writing messages."""
     hazard_ticks: int = 0
     violations: int = 0
     collisions: int = 0
     rellis_frames: int = 0
+    render_processes: int = 0
+    """Processes that shot the frames (0: the recording's own)."""
     extra: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -47,6 +50,8 @@ class RecordStats:
 
     def summary(self, width: int | None = None) -> str:
         size = f" at {width} px width" if width else ""
+        if self.render_processes:
+            size += f", shot by {self.render_processes} render processes"
         return (
             f"recorded {self.sim_s:.1f} s of sim time: {self.frames} frames in {self.wall_s:.1f} s "
             f"wall = {self.fps:.2f} frames/s{size} (world setup {self.setup_s:.1f} s, "
@@ -79,7 +84,7 @@ def record(cfg: RecordConfig, progress: Callable[[RecordStats], None] | None = N
     exporter = RellisExporter.maybe(
         cfg.rellis_out, cfg.rellis_every, cfg.overwrite, sequence=cfg.rellis_sequence
     )
-    stats = RecordStats()
+    stats = RecordStats(render_processes=cfg.render_processes if cfg.render else 0)
     start = time.perf_counter()
     writer = BagWriter(cfg.out, cfg.bag.fmt, overwrite=cfg.overwrite, compress=cfg.bag.compress)
     with open_simulation(cfg) as sim, writer:
@@ -93,10 +98,9 @@ def record(cfg: RecordConfig, progress: Callable[[RecordStats], None] | None = N
             t0 = time.perf_counter()
             _write(bag, sample, stats, sim, exporter)
             stats.write_s += time.perf_counter() - t0
-            if isinstance(sample, CameraSample):
-                stats.camera_s += t0 - t_cam
-                if progress is not None:
-                    progress(stats)
+            stats.camera_s += t0 - t_cam
+            if isinstance(sample, CameraSample) and progress is not None:
+                progress(stats)
             t_cam = time.perf_counter()
         if exporter is not None:
             stats.rellis_frames = exporter.close()

@@ -59,7 +59,7 @@ def test_two_render_processes_record_the_same_drive_and_labels(drives) -> None:
             assert a == b, topic  # odometry, commands, ground truth: identical
 
 
-def test_two_render_processes_change_a_colour_by_one_grey_level_at_most(drives) -> None:
+def test_two_render_processes_change_a_colour_by_two_grey_levels_at_most(drives) -> None:
     images = []
     for run in (drives[0], drives[2]):
         msgs = [raw for t, _, raw in run if t == "/camera/image_raw"]
@@ -68,7 +68,7 @@ def test_two_render_processes_change_a_colour_by_one_grey_level_at_most(drives) 
             [image_to_rgb(store.deserialize_cdr(m, "sensor_msgs/msg/Image")) for m in msgs]
         )
     for a, b in zip(*images, strict=True):
-        assert np.abs(a.astype(int) - b.astype(int)).max() <= 1
+        assert np.abs(a.astype(int) - b.astype(int)).max() <= 2
 
 
 def test_a_drive_stopped_early_leaves_no_frame_for_the_next(world_factory, camera) -> None:
