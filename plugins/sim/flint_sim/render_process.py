@@ -15,6 +15,7 @@ record``): a frame reaches the caller one camera period late.
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
 import subprocess
@@ -187,6 +188,7 @@ def serve(fd: int) -> None:
     failure: str | None = None
     try:
         spec = conn.recv()
+        _import_pybullet_quietly()
         from flint_sim.simulation import Simulation
 
         sim = Simulation(
@@ -212,3 +214,17 @@ def serve(fd: int) -> None:
         conn.send(failure)
     if failure is None:
         sim.close()
+
+
+def _import_pybullet_quietly() -> None:
+    """Import pybullet with its build-time banner (written to stderr) silenced: the caller
+    printed its own, and the render process's stderr is kept for its errors."""
+    saved = os.dup(2)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        import pybullet  # noqa: F401
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)

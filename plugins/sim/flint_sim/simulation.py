@@ -114,9 +114,10 @@ class Simulation:
         render_processes: int = 0,
     ) -> None:
         """``render_processes`` > 0: shoot the camera's frames in that many other processes, in
-        turn, while this one drives on (``flint_sim.render_process``; the same frames, byte for
-        byte). Only for a controller that does not look at the frames: :meth:`run` yields each
-        one that many camera periods late."""
+        turn, while this one drives on (``flint_sim.render_process``; with one, this process's
+        frames byte for byte; with more, see ``RecordConfig.render_processes``). Only for a
+        controller that does not look at the frames: :meth:`run` yields each one that many
+        camera periods late."""
         self.world, self.seed = world, seed
         self.physics = physics or PhysicsConfig()
         self._renderer: RenderPool | None = None
