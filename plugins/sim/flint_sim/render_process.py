@@ -33,8 +33,10 @@ if TYPE_CHECKING:
     from flint_sim.render import RawFrame, Shot
     from flint_sim.robot import RobotState
 
-#: Seconds to wait for the render process to exit before it is killed.
+#: Seconds to wait for a failed render process to exit, for its exit code.
 JOIN_S = 5.0
+#: Seconds a closed render process has to exit before it is terminated.
+CLOSE_S = 1.0
 
 
 class RenderProcessError(FlintError):
@@ -102,11 +104,6 @@ class RenderProcess:
             raise RenderProcessError(f"the render process failed:\n{reply}")
         return reply
 
-    def drain(self) -> None:
-        """Receive and drop every frame in flight (a drive stopped between frames)."""
-        while self.in_flight:
-            self.receive()
-
     def _died(self) -> RenderProcessError:
         try:
             code: int | None = self._process.wait(timeout=JOIN_S)
@@ -118,12 +115,13 @@ class RenderProcess:
         )
 
     def close(self) -> None:
-        """Stop the process: it ends when the socket closes."""
+        """Stop the process: it ends when the socket closes, or is terminated if it does not
+        within ``CLOSE_S`` (still building its world: it holds nothing worth keeping)."""
         self._conn.close()
         try:
-            self._process.wait(timeout=JOIN_S)
+            self._process.wait(timeout=CLOSE_S)
         except subprocess.TimeoutExpired:
-            self._process.kill()
+            self._process.terminate()
             self._process.wait()
 
 

@@ -121,3 +121,18 @@ def test_a_render_process_that_cannot_build_its_world_says_why(world_factory, ca
 def test_negative_render_processes_is_refused() -> None:
     with pytest.raises(ConfigError, match="render_processes >= 0"):
         RecordConfig(out="x", render_processes=-1)
+
+
+def test_a_pool_closed_while_its_processes_build_their_worlds_stops_them(camera) -> None:
+    import time
+
+    from flint_sim.config import DriverConfig, PhysicsConfig, load_biome
+    from flint_sim.render_process import CLOSE_S, RenderPool, WorldSpec
+
+    spec = WorldSpec(load_biome("forest"), 1, camera, PhysicsConfig(), DriverConfig())
+    pool = RenderPool(spec, 2)  # a full-size world: seconds to build
+    processes = [p._process for p in pool._processes]
+    start = time.perf_counter()
+    pool.close()
+    assert time.perf_counter() - start < 2 * CLOSE_S + 1.0
+    assert all(p.poll() is not None for p in processes)
