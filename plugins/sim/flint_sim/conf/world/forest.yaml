@@ -11,8 +11,11 @@ rubble_patches: 12
 # (the patches laid across are no longer at the edges; plugins/sim/README.md has the figures);
 # meadow and arid keep the default share
 lane_hazards: 0.0
-trees: 230
-bushes: 140
+# an open wood: with 230 trees and 140 bushes the trunks and crowns filled the image's top rows in
+# every frame, and a fixed prior map that never looks at the image ranked the forest at AUROC
+# 0.840 (issue 10 asks <= 0.80); 90 and 60 give 0.798 (plugins/sim/README.md has the figures)
+trees: 90
+bushes: 60
 logs: 30
 conifer_fraction: 0.55
 palette:
