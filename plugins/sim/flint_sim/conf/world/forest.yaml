@@ -1,4 +1,4 @@
-# Forest trail: shaded greens, dark dirt trail, dense broadleaf and conifer trees, logs.
+# Forest trail: shaded greens, dark dirt trail, an open wood of broadleaf and conifer trees, logs.
 # Only what differs from flint_sim.config.WorldConfig's defaults is listed; every field
 # can be overridden (world.<field>=...).
 name: forest
