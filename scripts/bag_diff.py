@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -48,9 +49,7 @@ def main(argv: list[str] | None = None) -> int:
             d = np.abs(ix - iy).max(axis=-1)
             level, pixels = worst.get(topic, (0, 0))
             worst[topic] = (max(level, int(d.max())), max(pixels, int((d > 0).sum())))
-    per_topic: dict[str, int] = {}
-    for topic, *_ in a:
-        per_topic[topic] = per_topic.get(topic, 0) + 1
+    per_topic = Counter(topic for topic, *_ in a)
     for topic, stamps in differ.items():
         line = f"{topic}: {len(stamps)} of {per_topic[topic]} differ, first at {stamps[0]}"
         if topic in worst:

@@ -1,13 +1,14 @@
 """The tiny renderer in a process of its own, shooting one frame while the simulation drives on.
 
-pybullet's tiny renderer is single-threaded and holds the GIL for a whole frame: recording at the
-audit's 2 Hz camera, ``getCameraImage`` is most of a frame's wall time, and the physics, the
-labels and the bag wait for it. A :class:`RenderProcess` builds the same world from the same
+pybullet's tiny renderer is single-threaded: recording at the audit's 2 Hz camera,
+``getCameraImage`` is most of a frame's wall time, and the physics, the labels and the bag wait
+for it. A :class:`RenderProcess` builds the same world from the same
 seed in a second process. For each frame the simulation sends it the robot's
 :class:`~flint_sim.robot.RobotState` and the :class:`~flint_sim.render.Shot`, drives on
 towards the next frame, and develops the renderer's image (labels, shadows, photometry) when it
-comes back. Frames are developed in time order in the simulation's process, so every draw and
-every byte a recording writes are those of rendering in-process (tested).
+comes back. Frames are developed in time order in the simulation's process, so with one render
+process every draw and every byte a recording writes are those of rendering in-process; with
+more, a few pixels differ by a grey level or two (``RecordConfig.render_processes``; tested).
 
 Only for drives whose controller does not look at the frames (the demonstrator of ``flint sim
 record``): a frame reaches the caller one camera period late.

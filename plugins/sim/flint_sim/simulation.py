@@ -262,14 +262,9 @@ class Simulation:
         before: list[Sample] = []  # the samples before the first frame
         try:
             while self.tick < end:
-                k = self.tick
-                waiting = frames[-1][1] if frames else before
-                if k % self.control_div == 0:
-                    waiting.append(self._control())
-                if k % self.odom_div == 0:
-                    waiting.append(self._odometry())
+                (frames[-1][1] if frames else before).extend(self._drive_samples())
                 ready: list[Sample] = []
-                if k % self.camera_div == 0:
+                if self.tick % self.camera_div == 0:
                     frame = self._frame()
                     renderer.submit(self.robot.state(), frame.shot)
                     frames.append((frame, []))
@@ -292,14 +287,19 @@ class Simulation:
         return [self._developed(frame, renderer.receive()), *after]
 
     def _step(self, render: bool) -> Iterator[Sample]:
-        k = self.tick
-        if k % self.control_div == 0:
-            yield self._control()
-        if k % self.odom_div == 0:
-            yield self._odometry()
-        if render and k % self.camera_div == 0:
+        yield from self._drive_samples()
+        if render and self.tick % self.camera_div == 0:
             yield self.render()
         self._advance()
+
+    def _drive_samples(self) -> list[Sample]:
+        """This tick's command and odometry, where due (the command first)."""
+        out: list[Sample] = []
+        if self.tick % self.control_div == 0:
+            out.append(self._control())
+        if self.tick % self.odom_div == 0:
+            out.append(self._odometry())
+        return out
 
     def _advance(self) -> None:
         p.stepSimulation(physicsClientId=self.scene.client)
@@ -331,7 +331,6 @@ class Simulation:
         if self.rig is None:
             raise ConfigError("this simulation has no camera; pass camera=CameraConfig(...)")
         frame = self._frame()
-        assert self.rig is not None
         return self._developed(frame, self.rig.shoot(frame.shot))
 
     def _frame(self) -> _Frame:
