@@ -159,6 +159,34 @@ def test_zero_quaternion_is_frame_error():
         rc.quaternion_to_matrix(np.zeros(4))
 
 
+def test_transform_rows_match_one_by_one_and_refuse_the_same_rows():
+    """A log's transforms at once: each good row bit for bit transform_to_matrix's, each bad
+    row (non-finite, zero quaternion) NaN with transform_to_matrix's own message."""
+    poses = []
+    for i in range(6):
+        T = np.eye(4)
+        T[:3, :3] = _random_rotation(i)
+        T[:3, 3] = (i, -2.0 * i, 0.25)
+        poses.append(rc.matrix_to_pose(T, ROS2))
+    poses[1].position.y = np.nan
+    poses[3].orientation.x = poses[3].orientation.y = poses[3].orientation.z = 0.0
+    poses[3].orientation.w = 0.0
+    poses[4].orientation.w = np.inf
+    rows = [rc.transform_row(p.position, p.orientation) for p in poses]
+    matrices, errors = rc.transform_rows(rows)
+    assert sorted(errors) == [1, 3, 4]
+    for i, pose in enumerate(poses):
+        if i in errors:
+            assert np.isnan(matrices[i]).all()
+            with pytest.raises(FrameError) as one:
+                rc.pose_to_matrix(pose)
+            assert errors[i] == str(one.value)
+        else:
+            np.testing.assert_array_equal(matrices[i], rc.pose_to_matrix(pose))
+    empty, none = rc.transform_rows([])
+    assert empty.shape == (0, 4, 4) and none == {}
+
+
 @pytest.mark.parametrize("typestore", [ROS2, ROS1], ids=["ros2", "ros1"])
 def test_tf_message_roundtrip(typestore):
     T = np.eye(4)

@@ -154,10 +154,10 @@ class BagSource(FrameSource):
         cfg = self.config
         cams: list[tuple[int, Any]] = []
         odom_stamps: list[int] = []
-        odom_poses: list[np.ndarray] = []
+        odom_rows: list[tuple[float, ...]] = []
         odom_child = cfg.base_frame
-        tf = TfTree()
-        bad_tf: list[str] = []
+        edges: list[tuple[int, str, str, bool]] = []  # stamp, parent, child, static
+        edge_rows: list[tuple[float, ...]] = []
         for topic, _, msg in bag.messages({cfg.camera_info_topic, cfg.odom_topic, *TF_TOPICS}):
             if isinstance(msg, Undecodable):
                 log.warning(
@@ -166,18 +166,28 @@ class BagSource(FrameSource):
             elif topic == cfg.camera_info_topic:
                 cams.append((rc.stamp_to_ns(msg.header.stamp), msg))
             elif topic == cfg.odom_topic:
+                pose = msg.pose.pose
                 odom_stamps.append(rc.stamp_to_ns(msg.header.stamp))
-                odom_poses.append(_pose_or_nan(msg.pose.pose))
+                odom_rows.append(rc.transform_row(pose.position, pose.orientation))
                 odom_child = msg.child_frame_id.lstrip("/") or cfg.base_frame
             else:
-                bad_tf += self._add_tf(tf, msg, static=topic == "/tf_static")
+                static = topic == "/tf_static"
+                for ts in msg.transforms:
+                    parent, child = ts.header.frame_id.lstrip("/"), ts.child_frame_id.lstrip("/")
+                    edges.append((rc.stamp_to_ns(ts.header.stamp), parent, child, static))
+                    edge_rows.append(
+                        rc.transform_row(ts.transform.translation, ts.transform.rotation)
+                    )
+        # the poses of the whole log in one vectorised pass; non-finite odometry stays NaN (its
+        # first frame's skip warns), a non-finite tf edge is left out with one warning
+        odom_poses, _ = rc.transform_rows(odom_rows)
+        tf, bad_tf = _tf_tree(edges, edge_rows)
         self._warn_non_finite(bad_tf)
         if not cams:
             raise SourceError(
                 f"{self.path} has no messages on {cfg.camera_info_topic!r}; record the camera's "
                 "calibrated camera_info or choose another source.camera_info_topic"
             )
-        tf.finish()
         cams.sort(key=lambda c: c[0])
         odom = Trajectory(odom_stamps, odom_poses) if cfg.odom_topic else None
         stamps = np.array([s for s, _ in cams], dtype=np.int64)
@@ -263,18 +273,6 @@ class BagSource(FrameSource):
         if ctx is None or ctx.odom is None:
             return None
         return ctx.odom.transformed(np.linalg.inv(_ground_under(ctx.ground_offset_m)))
-
-    def _add_tf(self, tf: TfTree, msg: Any, static: bool) -> list[str]:
-        """Add the message's tf edges; returns why each edge it had to ignore was unusable."""
-        ignored = []
-        for stamped in msg.transforms:
-            try:
-                stamp, edge = rc.transform_stamped_to_edge(stamped)
-            except FrameError as exc:
-                ignored.append(str(exc))
-                continue
-            tf.add(stamp, edge, static)
-        return ignored
 
     def _warn_non_finite(self, bad_tf: list[str]) -> None:
         """One warning for every non-finite tf edge of the log, not one per message (NaN
@@ -441,11 +439,17 @@ def _ground_under(offset_m: float) -> np.ndarray:
     return T
 
 
-def _pose_or_nan(pose: Any) -> np.ndarray:
-    try:
-        return rc.pose_to_matrix(pose)
-    except FrameError:
-        return np.full((4, 4), np.nan)
+def _tf_tree(
+    edges: list[tuple[int, str, str, bool]], rows: list[tuple[float, ...]]
+) -> tuple[TfTree, list[str]]:
+    """The tf tree of a log's edges in log order, and why each edge left out was unusable."""
+    tf = TfTree()
+    matrices, errors = rc.transform_rows(rows)
+    for i, (stamp, parent, child, static) in enumerate(edges):
+        if i not in errors:
+            tf.add(stamp, rc.Transform(parent, child, matrices[i]), static)
+    tf.finish()
+    return tf, list(errors.values())
 
 
 def _decode(msg: Any, compressed: bool) -> np.ndarray:

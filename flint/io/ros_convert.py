@@ -64,7 +64,37 @@ def _vec(msg: Any, names: str) -> np.ndarray:
 
 def transform_to_matrix(translation: Any, rotation: Any) -> np.ndarray:
     """4x4 transform of a ``Vector3``/``Point`` translation and a ``Quaternion`` rotation."""
-    t, q = _vec(translation, "xyz"), _vec(rotation, "xyzw")
+    return _matrix(_vec(translation, "xyz"), _vec(rotation, "xyzw"))
+
+
+def transform_row(translation: Any, rotation: Any) -> tuple[float, ...]:
+    """``(tx, ty, tz, qx, qy, qz, qw)`` of a translation and a rotation, unchecked: a row for
+    :func:`transform_rows`, which converts a whole log's transforms at once."""
+    t, q = translation, rotation
+    return (t.x, t.y, t.z, q.x, q.y, q.z, q.w)
+
+
+def transform_rows(rows: Sequence[Sequence[float]]) -> tuple[np.ndarray, dict[int, str]]:
+    """4x4 transforms ``(N, 4, 4)`` of N :func:`transform_row` rows in one vectorised pass (a
+    bag's first pass: per message it was most of the time after reading). A row that
+    :func:`transform_to_matrix` refuses is all NaN, and its error message is in the dict under
+    its index."""
+    v = np.asarray(rows, dtype=np.float64).reshape(-1, 7)
+    out = np.full((len(v), 4, 4), np.nan)
+    good = np.all(np.isfinite(v), axis=1) & (np.linalg.norm(v[:, 3:], axis=1) >= 1e-12)
+    out[good] = np.eye(4)
+    out[good, :3, :3] = quaternion_to_matrix(v[good, 3:])
+    out[good, :3, 3] = v[good, :3]
+    errors = {}
+    for i in np.flatnonzero(~good):
+        try:
+            _matrix(v[i, :3], v[i, 3:])
+        except FrameError as exc:
+            errors[int(i)] = str(exc)
+    return out, errors
+
+
+def _matrix(t: np.ndarray, q: np.ndarray) -> np.ndarray:
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
         raise FrameError(
             f"transform contains NaN or infinite values: t={t.tolist()} q={q.tolist()}"
