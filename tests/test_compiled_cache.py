@@ -134,8 +134,21 @@ def test_auto_keeps_fp32_for_a_backbone_whose_bf16_features_fail(monkeypatch) ->
     monkeypatch.setattr(rt, "_installed", lambda module: True)
     monkeypatch.setattr(rt, "_openvino_capabilities", lambda: ["FP32", "BF16"])
     monkeypatch.setattr(rt, "bf16_is_fast", lambda: True)
-    name, why = rt.auto_runtime(_efficientnet())  # type: ignore[arg-type]
+    fp32_only = type("Fp32Only", (), {"name": "fp32_only", "fast_precisions": ("fp32",)})()
+    name, why = rt.auto_runtime(fp32_only)  # type: ignore[arg-type]
     assert name == "openvino" and "fail the cosine check" in why
+
+
+def test_auto_runs_efficientnet_in_bf16_only_where_openvino_keeps_its_first_layers(
+    monkeypatch,
+) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setattr(rt, "_openvino_capabilities", lambda: ["FP32", "BF16"])
+    monkeypatch.setattr(rt, "bf16_is_fast", lambda: True)
+    monkeypatch.setattr(rt, "_installed", lambda module: True)
+    assert rt.auto_runtime(_efficientnet())[0] == "openvino_bf16"  # type: ignore[arg-type]
+    monkeypatch.setattr(rt, "_installed", lambda module: False)  # torch autocast cannot keep them
+    name, why = rt.auto_runtime(_efficientnet())  # type: ignore[arg-type]
+    assert name == "eager" and "needs OpenVINO" in why
 
 
 def test_auto_without_openvino_says_how_to_get_it(monkeypatch) -> None:  # type: ignore[no-untyped-def]

@@ -62,7 +62,9 @@ def test_flint_run_writes_the_heads_costmap(tmp_path: Path, make_bag: Callable[.
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "flint.cli", "run", "+head=mlp", f"head.mlp.checkpoint={ckpt}"]
     cmd += [f"source.path={bag.path}", f"backbone.input_size=[{INPUT_SIZE[0]},{INPUT_SIZE[1]}]"]
-    cmd += [f"out={out}", "progress=false", "head_precision=fp32"]  # exact cells; bf16: docs
+    # exact cells: the backbone and heads in fp32, as the reference (bf16 moves a cell by up to
+    # a few cost units: docs/speed.md)
+    cmd += [f"out={out}", "progress=false", "head_precision=fp32", "backbone.runtime=eager"]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=dict(os.environ))
     assert res.returncode == 0, res.stderr
     assert "4 frames" in res.stdout and "backbone" in res.stdout

@@ -224,10 +224,17 @@ class EfficientNetLite0(Backbone):
     """
 
     name = "efficientnet_lite0"
-    fast_precisions = ("fp32",)
+    fast_precisions = ("fp32", "bf16")
     """Precisions whose features keep cosine >= 0.99 with fp32 on real frames, for
-    ``runtime=auto``: bf16 reaches only 0.969-0.986 per patch on simulator frames and photos
-    (docs/speed.md), so auto runs OpenVINO in fp32 here."""
+    ``runtime=auto``: bf16 with :attr:`bf16_fp32_layers` kept at fp32 (docs/speed.md)."""
+    bf16_fp32_layers = (
+        ("net._conv_stem/", ("Convolution", "Add")),
+        ("net._blocks.0._depthwise_conv/", ("GroupConvolution", "Add")),
+    )
+    """The OpenVINO ops (name part, op types) that stay fp32 when the network runs in bf16:
+    the stem convolution and the first depthwise convolution, with their biases. All in bf16,
+    the per-patch cosine with fp32 falls to 0.957 on simulator frames and photos; with these
+    two kept it is 0.997 at nearly bf16's speed (docs/speed.md, seventh pass)."""
     feature_dim = sum(_TAP_CHANNELS)
     patch_size = 16
     mean = (127.0 / 255.0, 127.0 / 255.0, 127.0 / 255.0)

@@ -63,6 +63,10 @@ class BackboneModule(nn.Module):
                 self.add_module(name, value)
         self.eval()
 
+    @property
+    def backbone(self) -> Backbone:
+        return self._backbone
+
     def forward(self, batch: torch.Tensor) -> torch.Tensor:
         """``(B, 3, H, W)`` to ``(B, D, h, w)``, exactly the backbone's eager forward."""
         return self._forward(self._backbone, batch)
@@ -233,11 +237,15 @@ class _OVForward:
 
 
 def _ov_key(
-    module: BackboneModule, example: torch.Tensor, calibration: list[torch.Tensor], tag: str
+    module: BackboneModule,
+    example: torch.Tensor,
+    calibration: list[torch.Tensor],
+    tag: str,
+    fp32_layers: Sequence[LayerSelector] = (),
 ) -> CacheKey:
     ov = _require("openvino", "openvino")
     device = ov.Core().get_property("CPU", "FULL_DEVICE_NAME")
-    fields = {
+    fields: dict[str, Any] = {
         "model": module.backbone_id,
         "weights": weights_hash(module),
         "input": list(example.shape),
@@ -245,6 +253,8 @@ def _ov_key(
         "calibration": tensors_hash(calibration) if calibration else None,
         "cpu": f"{device}; {_isa_caps()}",
     }
+    if fp32_layers:
+        fields["fp32_layers"] = [[part, list(kinds)] for part, kinds in fp32_layers]
     versions = {"openvino": ov.get_version(), "torch": torch.__version__}
     if calibration:
         versions["nncf"] = _version("nncf")
@@ -305,15 +315,68 @@ def _first_line(exc: BaseException) -> str:
     return str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
 
 
+LayerSelector = tuple[str, tuple[str, ...]]
+"""``(name part, op types)``: the OpenVINO ops whose friendly name contains the part and whose
+type is one of the types, e.g. ``("net._conv_stem/", ("Convolution", "Add"))``."""
+
+KEEP_FP32 = '<attribute name="DisablePrecisionConversion" version="0" value="dynamic:f16"/>'
+"""The runtime-info attribute (as the IR writes it) with which OpenVINO's CPU plugin leaves a
+node in its original precision under a bf16 (or f16) inference precision."""
+
+
+def fp32_layers_of(module: BackboneModule, precision: str) -> tuple[LayerSelector, ...]:
+    """The layers ``module``'s backbone keeps at fp32 when it runs at ``precision``: its
+    ``bf16_fp32_layers`` under bf16 (EfficientNet's first layers: docs/speed.md), else none."""
+    if precision != "bf16":
+        return ()
+    return tuple(getattr(module.backbone, "bf16_fp32_layers", ()))
+
+
+def keep_layers_fp32(model: Any, layers: Sequence[LayerSelector]) -> Any:
+    """``model`` with the ops ``layers`` select marked to stay fp32 under bf16 inference.
+
+    The marking (``DisablePrecisionConversion``, honoured by the CPU plugin's bf16 enforcement)
+    has no Python constructor, so the model makes a round trip through OpenVINO's own IR with
+    the attribute written into each selected layer. Selecting nothing is a PluginError, so a
+    renamed layer cannot silently leave the whole network in bf16."""
+    import xml.etree.ElementTree as ET
+
+    ov = _require("openvino", "openvino")
+    attribute = ET.fromstring(KEEP_FP32)
+    with tempfile.TemporaryDirectory(prefix="flint-ov-") as tmp:
+        xml = Path(tmp) / "model.xml"
+        ov.save_model(model, xml, compress_to_fp16=False)
+        tree = ET.parse(xml)
+        marked = 0
+        for layer in tree.iter("layer"):
+            name, kind = layer.get("name", ""), layer.get("type", "")
+            if any(part in name and kind in kinds for part, kinds in layers):
+                info = layer.find("rt_info")
+                if info is None:
+                    info = ET.Element("rt_info")
+                    layer.insert(0, info)
+                info.append(attribute)
+                marked += 1
+        if not marked:
+            raise PluginError(f"no OpenVINO op matches the fp32 layers {list(layers)}")
+        tree.write(xml, encoding="utf-8", xml_declaration=True)
+        kept = ov.Core().read_model(xml)
+    log.info("%d ops kept at fp32 under bf16: %s", marked, ", ".join(p for p, _ in layers))
+    return kept
+
+
 def _build_ov(
     precision: str, tag: str
 ) -> Callable[[BackboneModule, torch.Tensor, list[torch.Tensor]], Forward]:
     def build(module: BackboneModule, example: torch.Tensor, _: list[torch.Tensor]) -> Forward:
+        layers = fp32_layers_of(module, precision)
+
+        def model() -> Any:
+            plain = openvino_model(module, example)
+            return keep_layers_fp32(plain, layers) if layers else plain
+
         return _ov_compiled(
-            tag,
-            precision,
-            lambda: openvino_model(module, example),
-            lambda: _ov_key(module, example, [], tag),
+            tag, precision, model, lambda: _ov_key(module, example, [], tag, layers)
         )
 
     return build
@@ -392,10 +455,14 @@ def auto_runtime(backbone: Backbone | None = None) -> tuple[str, str]:
     """The runtime ``auto`` picks on this CPU for ``backbone`` and why: the fastest one
     measured in docs/speed.md whose features pass the cosine check, decided from the
     instruction sets (never by timing) and from what is installed. bf16 only for backbones
-    whose ``fast_precisions`` include it (EfficientNet's bf16 features fail the check on real
-    frames); int8 never: it needs nncf and calibration on the robot's own frames."""
+    whose ``fast_precisions`` include it, and for one with ``bf16_fp32_layers`` (EfficientNet,
+    whose first layers must stay fp32 for its features to pass on real frames) only on
+    OpenVINO, which keeps them; int8 never: it needs nncf and calibration on the robot's own
+    frames."""
     precisions = getattr(backbone, "fast_precisions", ("fp32", "bf16"))
     bf16 = bf16_is_fast() and "bf16" in precisions
+    # layers that must stay fp32 under bf16 are kept by OpenVINO only, not by torch autocast
+    openvino_only = bool(getattr(backbone, "bf16_fp32_layers", ()))
     if bf16_is_fast() and not bf16:
         why_not_bf16 = f"bf16 features of {backbone.name} fail the cosine check"  # type: ignore[union-attr]
     else:
@@ -407,6 +474,9 @@ def auto_runtime(backbone: Backbone | None = None) -> tuple[str, str]:
             return "openvino_bf16", "OpenVINO is installed and this CPU has bf16 units"
         return "openvino", f"OpenVINO in fp32: {why_not_bf16}"
     hint = "OpenVINO is not installed (pip install 'flint[fast]', 1.2-3x faster here)"
+    if bf16 and openvino_only:
+        name = getattr(backbone, "name", "this backbone")
+        return "eager", f"{hint}; bf16 for {name} needs OpenVINO (its first layers stay fp32)"
     if bf16:
         return "torch_bf16", f"{hint}; bf16 autocast, as this CPU has bf16 units"
     return "eager", f"{hint}; {why_not_bf16}"
