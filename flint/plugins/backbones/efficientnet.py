@@ -204,7 +204,8 @@ class EfficientNetLite0Config:
     16 are accepted, others are a ConfigError. The grid is (H/16, W/16): 32x32 at 512x512."""
     runtime: str = "auto"
     """How the forward runs: auto (the fastest runtime this CPU's instruction sets and the
-    installed packages allow whose features pass the cosine check: openvino, else eager),
+    installed packages allow whose features pass the cosine check: openvino_bf16 with the
+    first two layers at fp32 where the CPU has bf16 units, else openvino, else eager),
     eager (PyTorch fp32), or a runtime of flint.plugins.backbones.runtime; see docs/speed.md."""
 
 
