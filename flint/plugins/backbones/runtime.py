@@ -360,7 +360,8 @@ def keep_layers_fp32(model: Any, layers: Sequence[LayerSelector]) -> Any:
         if not marked:
             raise PluginError(f"no OpenVINO op matches the fp32 layers {list(layers)}")
         tree.write(xml, encoding="utf-8", xml_declaration=True)
-        kept = ov.Core().read_model(xml)
+        # read with its weights copied in, not memory-mapped: the folder goes before compiling
+        kept = ov.Core().read_model(xml, config={"ENABLE_MMAP": False})
     log.info("%d ops kept at fp32 under bf16: %s", marked, ", ".join(p for p, _ in layers))
     return kept
 
