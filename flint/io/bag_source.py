@@ -173,11 +173,9 @@ class BagSource(FrameSource):
             else:
                 static = topic == "/tf_static"
                 for ts in msg.transforms:
-                    parent, child = ts.header.frame_id.lstrip("/"), ts.child_frame_id.lstrip("/")
-                    edges.append((rc.stamp_to_ns(ts.header.stamp), parent, child, static))
-                    edge_rows.append(
-                        rc.transform_row(ts.transform.translation, ts.transform.rotation)
-                    )
+                    stamp, parent, child, row = rc.transform_stamped_row(ts)
+                    edges.append((stamp, parent, child, static))
+                    edge_rows.append(row)
         # the poses of the whole log in one vectorised pass; non-finite odometry stays NaN (its
         # first frame's skip warns), a non-finite tf edge is left out with one warning
         odom_poses, _ = rc.transform_rows(odom_rows)

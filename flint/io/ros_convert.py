@@ -110,14 +110,19 @@ def pose_to_matrix(pose: Any) -> np.ndarray:
     return transform_to_matrix(pose.position, pose.orientation)
 
 
+def transform_stamped_row(msg: Any) -> tuple[int, str, str, tuple[float, ...]]:
+    """(header stamp ns, parent frame, child frame, :func:`transform_row`) of a
+    ``geometry_msgs/TransformStamped``, ROS 1 leading slashes dropped; unchecked."""
+    row = transform_row(msg.transform.translation, msg.transform.rotation)
+    parent, child = msg.header.frame_id.lstrip("/"), msg.child_frame_id.lstrip("/")
+    return stamp_to_ns(msg.header.stamp), parent, child, row
+
+
 def transform_stamped_to_edge(msg: Any) -> tuple[int, Transform]:
     """(header stamp ns, edge) of a ``geometry_msgs/TransformStamped``; NaN is a FrameError."""
-    edge = Transform(
-        msg.header.frame_id.lstrip("/"),
-        msg.child_frame_id.lstrip("/"),
-        transform_to_matrix(msg.transform.translation, msg.transform.rotation),
-    )
-    return stamp_to_ns(msg.header.stamp), edge
+    stamp, parent, child, row = transform_stamped_row(msg)
+    t = np.array(row, dtype=np.float64)
+    return stamp, Transform(parent, child, _matrix(t[:3], t[3:]))
 
 
 def tf_message_transforms(msg: Any) -> list[tuple[int, Transform]]:
