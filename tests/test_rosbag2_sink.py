@@ -160,6 +160,18 @@ def test_overlay_shape_and_colours():
     assert not np.array_equal(out[35, 55], image[35, 55])
 
 
+def test_overlay_colours_are_the_scale_interpolated_per_quantised_probability():
+    from flint.core.overlay import colour_of
+
+    probs = np.linspace(0.0, 1.0, 101, dtype=np.float32)[None]  # (1, 101)
+    level = np.rint(probs[0] * 255.0) / 255.0  # what the uint8 index keeps of each
+    stops = np.array([[245, 120, 20], [240, 240, 240], [30, 100, 230]], float)
+    expected = np.stack([np.interp(level, [0.0, 0.5, 1.0], stops[:, c]) for c in range(3)], 1)
+    got = colour_of(probs)[0].astype(float)
+    assert colour_of(probs).shape == (1, 101, 3)
+    assert np.abs(got - expected).max() <= 0.5 + 1e-9  # the table rounds to whole levels
+
+
 def test_overlay_all_nan_returns_the_image():
     image = np.random.default_rng(0).integers(0, 256, (16, 16, 3), dtype=np.uint8)
     out = traversability_overlay(image, np.full((2, 2), np.nan))

@@ -18,10 +18,12 @@ _STOPS = np.array([[245, 120, 20], [240, 240, 240], [30, 100, 230]], dtype=np.fl
 
 
 def _colour_table() -> np.ndarray:
-    """(1, 256, 3) uint8 RGB colour of each quantised probability, as ``cv2.LUT`` wants it."""
+    """(256, 1, 3) uint8 RGB colour of each quantised probability: a user colour map of
+    ``cv2.applyColorMap`` (one channel in, three out: 2-3x faster than a 3-channel ``cv2.LUT``
+    of the index merged three times, the same pixels)."""
     p = np.linspace(0.0, 1.0, 256)
     table = np.stack([np.interp(p, [0.0, 0.5, 1.0], _STOPS[:, c]) for c in range(3)], axis=1)
-    return np.rint(table).astype(np.uint8)[None]
+    return np.ascontiguousarray(np.rint(table).astype(np.uint8)[:, None])
 
 
 _TABLE = _colour_table()
@@ -34,8 +36,7 @@ def colour_of(probabilities: np.ndarray) -> np.ndarray:
 
 def _colour(probabilities: np.ndarray) -> np.ndarray:
     """(H, W, 3) uint8 RGB of (H, W) probabilities in [0, 1]."""
-    index = cv2.convertScaleAbs(probabilities, alpha=255.0)
-    return cv2.LUT(cv2.merge([index, index, index]), _TABLE)
+    return cv2.applyColorMap(cv2.convertScaleAbs(probabilities, alpha=255.0), _TABLE)
 
 
 def _upsample(probabilities: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
@@ -71,7 +72,7 @@ def traversability_overlay(
         # image), then colour it: the colour of the interpolated probability, to half a level.
         index = cv2.convertScaleAbs(np.clip(probs, 0.0, 1.0), alpha=255.0)
         dense_index = cv2.resize(index, (width, height), interpolation=cv2.INTER_LINEAR)
-        colour = cv2.LUT(cv2.merge([dense_index, dense_index, dense_index]), _TABLE)
+        colour = cv2.applyColorMap(dense_index, _TABLE)
         return cv2.addWeighted(image, 1.0 - alpha, colour, alpha, 0.0)
     dense, known = _upsample(probs, width, height)
     out = cv2.addWeighted(image, 1.0 - alpha, _colour(dense), alpha, 0.0)
