@@ -135,6 +135,27 @@ def test_a_new_batch_size_is_compiled_on_first_use(tiny: TinyDinoV3) -> None:
     assert torch.allclose(three[:1], one, atol=1e-4)
 
 
+def test_a_shape_compiled_later_gets_the_threads_the_backbone_was_built_with(
+    tiny: TinyDinoV3,
+) -> None:
+    """A pipeline caps torch at one thread beside OpenVINO; a batch size compiled after that
+    must still get the pool the backbone was built for, not torch's capped count."""
+    pytest.importorskip("openvino")
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        fast = accelerate(tiny, "openvino")
+        assert isinstance(fast, AcceleratedBackbone) and fast.own_threads
+        torch.set_num_threads(1)
+        fast.extract(synthetic_images(tiny.input_size, count=2))
+        assert torch.get_num_threads() == 1  # the build's count was put back
+        for forward in fast._compiled.values():
+            compiled = forward._request.get_compiled_model()  # type: ignore[attr-defined]
+            assert int(compiled.get_property("INFERENCE_NUM_THREADS")) == 2
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_int8_calibration_batches_match_the_batch_size(tiny: TinyDinoV3) -> None:
     fast = AcceleratedBackbone(
         tiny, get_runtime("onnxruntime_int8"), synthetic_images(tiny.input_size, 2)

@@ -116,3 +116,54 @@ def test_the_pipeline_asks_for_the_thread_count_before_each_batch_on_each_thread
     assert pipe.run(ListFrameSource(frames), overlap=True).frames == 3
     assert calls.count("flint-post") == 3  # the heads' thread asks for itself
     assert len(calls) == 6
+
+
+def test_a_torch_cap_limits_torch_threads_but_not_the_cores_reported() -> None:
+    before = torch.get_num_threads()
+    try:
+        clock = _Clock([0.0, 0.0, 1.0])
+        governor = ThreadGovernor(2, interval_s=0.0, sampler=clock)
+        governor.torch_cap = 1
+        assert governor() == 2 and torch.get_num_threads() == 1  # both cores free, torch 1
+        assert governor() == 1 and torch.get_num_threads() == 1  # a competitor took one
+        assert "torch 1 beside" in governor.describe()
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_the_pipeline_caps_torch_at_one_thread_beside_a_backbone_with_its_own_pool() -> None:
+    from flint.core.ipm import GridSpec
+    from flint.core.pipeline import Pipeline
+    from flint.testing import FakeBackbone, ListFrameSource, make_frame, random_head
+
+    class OwnPool(FakeBackbone):
+        @property
+        def own_threads(self) -> bool:
+            return True
+
+    before = torch.get_num_threads()
+    grid = GridSpec(x_max=4.0, y_min=-2.0, y_max=2.0)
+    try:
+        for backbone, cap in ((FakeBackbone(), 0), (OwnPool(), 1)):
+            governor = ThreadGovernor(2, interval_s=60.0, sampler=lambda: None)
+            pipe = Pipeline(backbone, {"h": random_head(backbone)}, grid, threads=governor)
+            assert governor.torch_cap == cap
+            assert pipe.run(ListFrameSource([make_frame(0)])).frames == 1
+            assert torch.get_num_threads() == (cap or 2)
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_openvino_backbones_say_they_run_on_their_own_threads() -> None:
+    from flint.bench.peers import PEERS
+    from flint.plugins.backbones.runtime import RUNTIMES
+
+    own = {name for name, r in {**RUNTIMES, **PEERS}.items() if r.own_threads}
+    assert own == {
+        "onnxruntime",
+        "onnxruntime_int8",
+        "openvino",
+        "openvino_bf16",
+        "openvino_int8",
+        "optimum_openvino",
+    }

@@ -64,6 +64,7 @@ PEERS: dict[str, Runtime] = {
         "shapes, OpenVINO's default precision and threads)",
         "bf16",
         _build_optimum,
+        own_threads=True,
     ),
 }
 """Peer runtimes by name; their precision is what OpenVINO picks by default on an AMX CPU."""

@@ -95,6 +95,12 @@ class Backbone(Plugin):
     def grid_shape(self) -> tuple[int, int]:
         return self.input_size[0] // self.patch_size, self.input_size[1] // self.patch_size
 
+    @property
+    def own_threads(self) -> bool:
+        """Whether the forward runs on a thread pool of its own (OpenVINO, ONNX Runtime)
+        rather than torch's: then torch's threads only preprocess and run the heads."""
+        return False
+
     def preprocess(self, images: Sequence[np.ndarray]) -> torch.Tensor:
         """Resize and normalise ``(H, W, 3)`` uint8 RGB images into a ``(B, 3, H', W')`` batch.
 

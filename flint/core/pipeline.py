@@ -26,6 +26,7 @@ from flint.core.interfaces import (
 from flint.core.interrupts import held_interrupts, signal_of
 from flint.core.ipm import GridSpec, GroundProjector
 from flint.core.overlap import FrameReader, PostWorker, Prefetcher
+from flint.core.threads import ThreadGovernor
 from flint.core.timing import StageTimer, format_table, process_age_s
 from flint.core.types import Estimate, FeatureGrid, Frame, PatchLabels
 
@@ -155,7 +156,11 @@ class Pipeline:
         threads: Callable[[], int] | None = None,
     ) -> None:
         """``threads``, when given, is called on each thread before its torch work of a batch
-        (a :class:`~flint.core.threads.ThreadGovernor`: the thread count for the load now)."""
+        (a :class:`~flint.core.threads.ThreadGovernor`: the thread count for the load now).
+        Beside a backbone with a thread pool of its own (``own_threads``: OpenVINO) the
+        governor's torch threads are capped at one: torch then only preprocesses and runs the
+        heads, and two of its OpenMP threads, spinning between those small jobs, took 3-4 ms a
+        frame from OpenVINO's pool (docs/speed.md, eighth pass)."""
         if not heads and not strategies:
             raise ConfigError("the pipeline needs at least one head (flint run +head=<name>)")
         check_heads(backbone, heads)
@@ -173,6 +178,8 @@ class Pipeline:
         self.strategies = dict(strategies or {})
         self.timer = StageTimer()
         self.threads = threads
+        if isinstance(threads, ThreadGovernor) and backbone.own_threads:
+            threads.torch_cap = 1
         self._projector: GroundProjector | None = None
         self._threads_now = 2
         """The thread count the governor gave the last backbone pass (2: none given)."""

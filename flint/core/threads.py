@@ -145,6 +145,11 @@ class ThreadGovernor:
         self.cpus = cpus or available_cpus()
         self.interval_s = interval_s
         self.threads = self.cpus
+        self.torch_cap = 0
+        """At most this many torch threads whatever the cores free (0: no cap). A pipeline
+        whose backbone runs on a thread pool of its own (OpenVINO) sets 1: torch then only
+        preprocesses and runs the heads, and its idle OpenMP threads would spin on the cores
+        that pool needs (docs/speed.md, eighth pass)."""
         self.changes = 0
         self._sampler = sampler
         self._last = sampler()
@@ -152,10 +157,12 @@ class ThreadGovernor:
             log.info("threads: /proc/stat is not readable; using %d threads", self.cpus)
 
     def __call__(self) -> int:
-        """The thread count for now, applied to the calling thread."""
+        """The cores free for this process now; torch's thread count on the calling thread is
+        set to that, or to :attr:`torch_cap` if lower."""
         self._resample()
-        if torch.get_num_threads() != self.threads:
-            torch.set_num_threads(self.threads)
+        count = min(self.threads, self.torch_cap) if self.torch_cap > 0 else self.threads
+        if torch.get_num_threads() != count:
+            torch.set_num_threads(count)
         return self.threads
 
     def _resample(self) -> None:
@@ -182,4 +189,5 @@ class ThreadGovernor:
             self.changes += 1
 
     def describe(self) -> str:
-        return f"auto ({self.threads} of {self.cpus} CPUs now, {self.changes} changes)"
+        cap = f"; torch {self.torch_cap} beside the backbone's own pool" if self.torch_cap else ""
+        return f"auto ({self.threads} of {self.cpus} CPUs now, {self.changes} changes{cap})"

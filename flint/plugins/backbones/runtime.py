@@ -32,6 +32,7 @@ from torch import nn
 from flint.core.errors import ConfigError, PluginError
 from flint.core.heads import bf16_is_fast
 from flint.core.interfaces import Backbone
+from flint.core.threads import torch_threads
 from flint.plugins.backbones.cache import (
     CacheKey,
     CompiledCache,
@@ -85,6 +86,9 @@ class Runtime:
     """(module, example batch, calibration batches of the same shape) to a forward."""
     calibrated: bool = False
     """Whether ``build`` needs calibration batches (static int8)."""
+    own_threads: bool = False
+    """Whether the built forward runs on a thread pool of its own (OpenVINO, ONNX Runtime), not
+    on torch's (:attr:`~flint.core.interfaces.Backbone.own_threads`)."""
 
 
 def _require(module: str, package: str) -> ModuleType:
@@ -409,20 +413,28 @@ RUNTIMES: dict[str, Runtime] = {
         Runtime("eager", "PyTorch eager fp32 (the reference)", "fp32", lambda m, e, c: m),
         Runtime("compile", "torch.compile (inductor), fp32", "fp32", _build_compile),
         Runtime("torch_bf16", "PyTorch eager under bf16 autocast", "bf16", _build_torch_bf16),
-        Runtime("onnxruntime", "ONNX Runtime CPU, fp32", "fp32", _build_ort),
+        Runtime("onnxruntime", "ONNX Runtime CPU, fp32", "fp32", _build_ort, own_threads=True),
         Runtime(
             "onnxruntime_int8",
             "ONNX Runtime, static QDQ int8 (calibrated)",
             "int8",
             _build_ort_int8,
             calibrated=True,
+            own_threads=True,
         ),
-        Runtime("openvino", "OpenVINO CPU, fp32", "fp32", _build_ov("f32", "openvino")),
+        Runtime(
+            "openvino",
+            "OpenVINO CPU, fp32",
+            "fp32",
+            _build_ov("f32", "openvino"),
+            own_threads=True,
+        ),
         Runtime(
             "openvino_bf16",
             "OpenVINO CPU, bf16 (AMX/AVX512-BF16)",
             "bf16",
             _build_ov("bf16", "openvino_bf16"),
+            own_threads=True,
         ),
         Runtime(
             "openvino_int8",
@@ -430,6 +442,7 @@ RUNTIMES: dict[str, Runtime] = {
             "int8",
             _build_ov_int8,
             calibrated=True,
+            own_threads=True,
         ),
     )
 }
@@ -536,12 +549,19 @@ class AcceleratedBackbone(Backbone):
         self._module = BackboneModule(inner)
         self._calibration = list(calibration)
         self._compiled: dict[tuple[int, ...], Forward] = {}
+        self._build_threads = _threads()
+        """torch's thread count when this backbone was made: every shape compiles for it (a
+        pipeline may have capped torch's own threads since, :attr:`own_threads`)."""
         self.origins: dict[tuple[int, ...], str] = {}
         """Per compiled shape, where the compiled model came from (the cache or a build)."""
 
     @property
     def backbone_id(self) -> str:
         return self.inner.backbone_id
+
+    @property
+    def own_threads(self) -> bool:
+        return self.runtime.own_threads
 
     def __getattr__(self, item: str) -> Any:
         if item == "inner":  # not set yet: do not recurse
@@ -575,7 +595,7 @@ class AcceleratedBackbone(Backbone):
             "compiling %s for %s on %s", self.backbone_id, tuple(example.shape), self.runtime.name
         )
         # Tracing and export need autograd-visible tensors: leave encode()'s inference mode.
-        with torch.inference_mode(False), torch.no_grad():
+        with torch.inference_mode(False), torch.no_grad(), torch_threads(self._build_threads):
             example = example.clone()
             return self.runtime.build(self._module, example, self._calibration_batches(example))
 
