@@ -57,7 +57,9 @@ class RunOptions:
     threads: int = 0
     """torch intra-op threads; 0 = auto: the CPUs this process may use (taskset, cpusets,
     cgroup quota), fewer while other processes keep some of them busy (re-decided twice
-    a second; docs/speed.md, "A shared CPU"). A number fixes the count."""
+    a second; docs/speed.md, "A shared CPU"), and one beside a backbone on OpenVINO, whose
+    own pool takes the cores (torch then only preprocesses and runs the heads). A number
+    fixes the count."""
     progress: bool = True
     """Show a progress bar."""
     log_level: str = "INFO"
