@@ -441,6 +441,16 @@ def test_load_pairs_every_variant_with_a_competing_process(tmp_path: Path) -> No
     assert set(rep["matmul_limits"]["fp32"]) == {"0", "1"}
 
 
+def test_auto_threads_run_torch_on_one_thread_beside_openvino(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("openvino")
+    rep = _bench(tmp_path, "runtime=[eager,openvino]", "threads=[0,2]")
+    caps = {label: v["torch_threads_cap"] for label, v in rep["variants"].items()}
+    assert caps == {"eager@auto": 0, "eager@2t": 0, "openvino@auto": 1, "openvino@2t": 0}
+    assert "(torch 1)" in capsys.readouterr().out
+
+
 def test_competitors_spin_only_when_engaged_and_end_with_the_run() -> None:
     from flint.bench.load import CompetingLoad
 

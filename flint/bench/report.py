@@ -91,6 +91,7 @@ def _variant(
         "auto": v.auto,
         "threads": v.threads,
         "threads_used": v.threads_used,
+        "torch_threads_cap": v.governor.torch_cap if v.governor is not None else 0,
         "prefetch": v.prefetch,
         "overlap": v.overlap,
         "load": v.load,
@@ -261,7 +262,9 @@ _DERIVED = [
 def _threads_text(v: dict[str, Any]) -> str:
     if v["threads"]:
         return str(v["threads"])
-    return "auto " + ",".join(map(str, v["threads_used"]))
+    cap = v.get("torch_threads_cap", 0)
+    torch = f" (torch {cap})" if cap else ""  # beside a backbone with its own thread pool
+    return "auto " + ",".join(map(str, v["threads_used"])) + torch
 
 
 def _isa_limits(limits: dict[str, str]) -> str:
