@@ -110,7 +110,8 @@ class Backbone(Plugin):
         if not images:
             raise FrameError("preprocess needs at least one image")
         size = tuple(self.input_size)
-        batch = torch.cat([resize_rgb(img, size) for img in images])
+        resized = [resize_rgb(img, size) for img in images]
+        batch = resized[0] if len(resized) == 1 else torch.cat(resized)
         scale = torch.tensor([1.0 / (255.0 * s) for s in self.std]).view(1, 3, 1, 1)
         offset = torch.tensor([-m / s for m, s in zip(self.mean, self.std, strict=True)])
         out = torch.empty(batch.shape, dtype=torch.float32)

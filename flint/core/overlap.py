@@ -154,7 +154,9 @@ class Prefetcher(FrameReader, _Worker):
         images would make it), or None where any frame has none; forgets them either way."""
         kept = [self._inputs.pop(id(f), None) for f in frames]
         ready = [k[1] for k in kept if k is not None]
-        return torch.cat(ready) if len(ready) == len(frames) else None
+        if len(ready) != len(frames):
+            return None
+        return ready[0] if len(ready) == 1 else torch.cat(ready)  # no copy for one frame
 
 
 Finish = Callable[[Sequence[Frame], FeatureGrid], None]

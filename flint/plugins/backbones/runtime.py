@@ -236,8 +236,11 @@ class _OVForward:
         self._request = compiled.create_infer_request()
 
     def __call__(self, batch: torch.Tensor) -> torch.Tensor:
-        # The output buffer is reused by the next call, hence the copy.
-        return torch.from_numpy(self._request.infer({0: _numpy(batch)})[0].copy())
+        # The input is read in place (the call is synchronous; nothing writes the batch
+        # meanwhile) and the output is a view of the request's buffer, which the next call
+        # reuses, hence one copy: OpenVINO's defaults copy both (0.5 ms a 512x512 frame).
+        result = self._request.infer({0: _numpy(batch)}, share_inputs=True, share_outputs=True)
+        return torch.from_numpy(result[0].copy())
 
 
 def _ov_key(
