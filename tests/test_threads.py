@@ -167,3 +167,44 @@ def test_openvino_backbones_say_they_run_on_their_own_threads() -> None:
         "openvino_int8",
         "optimum_openvino",
     }
+
+
+def test_threads_calling_the_governor_at_once_sample_one_at_a_time() -> None:
+    """The pipeline's threads ask at the same moments; samples taken microseconds apart once
+    read as dozens of busy cores and dropped the count to one with nothing else running."""
+    import threading
+    import time
+
+    inside = 0
+    most = 0
+    lock = threading.Lock()
+
+    def sampler() -> CpuSample:  # an idle machine, read slowly
+        nonlocal inside, most
+        with lock:
+            inside += 1
+            most = max(most, inside)
+        time.sleep(0.01)  # the other threads arrive meanwhile
+        with lock:
+            inside -= 1
+        return CpuSample(busy_s=0.0, own_s=0.0, wall_s=time.monotonic())
+
+    governor = ThreadGovernor(2, interval_s=0.0, sampler=sampler)
+    start = threading.Barrier(4)
+
+    def ask() -> None:
+        start.wait()
+        for _ in range(20):
+            governor()
+
+    before = torch.get_num_threads()
+    try:
+        workers = [threading.Thread(target=ask) for _ in range(4)]
+        for w in workers:
+            w.start()
+        for w in workers:
+            w.join()
+    finally:
+        torch.set_num_threads(before)
+    assert most == 1
+    assert governor.threads == 2 and governor.changes == 0  # nobody else is busy

@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -152,6 +153,10 @@ class ThreadGovernor:
         that pool needs (docs/speed.md, eighth pass)."""
         self.changes = 0
         self._sampler = sampler
+        self._resampling = threading.Lock()
+        """Held by the one thread re-sampling: the pipeline's threads call the governor at the
+        same moments, and two samples microseconds apart read as dozens of busy cores (one
+        clock tick over no time), which dropped the count to one for nothing."""
         self._last = sampler()
         if self._last is None:
             log.info("threads: /proc/stat is not readable; using %d threads", self.cpus)
@@ -168,13 +173,23 @@ class ThreadGovernor:
     def _resample(self) -> None:
         if self._last is None or self.cpus == 1:
             return
-        now = time.monotonic()
-        if now - self._last.wall_s < self.interval_s:
+        if time.monotonic() - self._last.wall_s < self.interval_s:
             return
+        if not self._resampling.acquire(blocking=False):
+            return  # another thread is re-sampling: keep the count it is deciding
+        try:
+            self._resample_locked()
+        finally:
+            self._resampling.release()
+
+    def _resample_locked(self) -> None:
+        last = self._last
+        if last is None or time.monotonic() - last.wall_s < self.interval_s:
+            return  # re-sampled by another thread since this one looked
         sample = self._sampler()
         if sample is None:
             return
-        others = others_busy(self._last, sample)
+        others = others_busy(last, sample)
         self._last = sample
         threads = threads_for(self.cpus, others, self.threads)
         if threads != self.threads:
