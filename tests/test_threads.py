@@ -208,3 +208,32 @@ def test_threads_calling_the_governor_at_once_sample_one_at_a_time() -> None:
         torch.set_num_threads(before)
     assert most == 1
     assert governor.threads == 2 and governor.changes == 0  # nobody else is busy
+
+
+def test_a_fixed_count_holds_on_the_heads_thread_beside_the_prefetch_thread() -> None:
+    """The prefetch thread runs torch on one thread; the heads' thread, started after it, must
+    keep the pipeline's fixed count instead of taking the last count set in the process."""
+    from flint.core.interfaces import CostmapSink
+    from flint.core.ipm import GridSpec
+    from flint.core.pipeline import Pipeline
+    from flint.testing import FakeBackbone, ListFrameSource, make_frame, random_head
+
+    seen: list[int] = []
+
+    class Counting(CostmapSink):
+        name = "counting"
+
+        def write(self, estimate: object) -> None:
+            seen.append(torch.get_num_threads())  # on the heads' thread with the overlap
+
+    backbone = FakeBackbone()
+    grid = GridSpec(x_max=4.0, y_min=-2.0, y_max=2.0)
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        pipe = Pipeline(backbone, {"h": random_head(backbone)}, grid, [Counting()])
+        frames = [make_frame(i, seed=i) for i in range(4)]
+        assert pipe.run(ListFrameSource(frames), prefetch=2, overlap=True).frames == 4
+    finally:
+        torch.set_num_threads(before)
+    assert seen == [2, 2, 2, 2]

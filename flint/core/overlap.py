@@ -166,13 +166,18 @@ Finish = Callable[[Sequence[Frame], FeatureGrid], None]
 class PostWorker(_Worker):
     """Runs ``finish`` on each submitted batch, in order, one batch behind the backbone."""
 
-    def __init__(self, finish: Finish) -> None:
+    def __init__(self, finish: Finish, threads: int = 0) -> None:
+        """``threads`` > 0: torch's thread count on this thread (a new thread otherwise takes
+        whatever count another thread set last, e.g. the prefetch thread's one)."""
         super().__init__(self._work, 1, "flint-post")
         self._finish = finish
+        self._threads = threads
         self._error: BaseException | None = None
         self._thread.start()
 
     def _work(self) -> None:
+        if self._threads > 0:
+            torch.set_num_threads(self._threads)
         while not self._stop.is_set():
             try:
                 item = self._queue.get(timeout=_POLL_S)

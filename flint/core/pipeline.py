@@ -280,7 +280,9 @@ class Pipeline:
             )
             total = _expected(source, max_frames) if progress else 0
             batches = self._batches(reader, source.live, batch_size, max_frames, progress, total)
-            post = PostWorker(lambda f, g: self._finish(f, g, summary)) if overlap else None
+            # without a governor the heads' thread keeps this thread's fixed count
+            fixed = torch.get_num_threads() if self.threads is None else 0
+            post = PostWorker(lambda f, g: self._finish(f, g, summary), fixed) if overlap else None
             loop_t0 = time.perf_counter()
             if post is None:
                 self._run_sequential(batches, reader, summary)
