@@ -238,7 +238,7 @@ class _OVForward:
     def __call__(self, batch: torch.Tensor) -> torch.Tensor:
         # The input is read in place (the call is synchronous; nothing writes the batch
         # meanwhile) and the output is a view of the request's buffer, which the next call
-        # reuses, hence one copy: OpenVINO's defaults copy both (0.5 ms a 512x512 frame).
+        # reuses, hence one copy: OpenVINO's defaults copy both (0.1-0.3 ms a 512x512 frame).
         result = self._request.infer({0: _numpy(batch)}, share_inputs=True, share_outputs=True)
         return torch.from_numpy(result[0].copy())
 
