@@ -56,8 +56,12 @@ def set_threads(threads: int) -> ThreadGovernor | None:
     """torch's intra-op thread count: ``threads`` > 0 fixes it; 0 (auto) starts at the CPUs
     this process may use (affinity mask, cgroup quota) and returns the
     :class:`~flint.core.threads.ThreadGovernor` that, handed to a ``Pipeline``, gives torch
-    only the cores other processes leave free while it runs."""
-    if threads and threads > 0:
+    only the cores other processes leave free while it runs; a negative count is a ConfigError."""
+    if threads < 0:
+        raise ConfigError(
+            f"threads must be 0 (auto: the CPUs free for this process) or a count, got {threads}"
+        )
+    if threads > 0:
         torch.set_num_threads(int(threads))
         return None
     governor = ThreadGovernor()

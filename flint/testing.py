@@ -255,7 +255,9 @@ def recorded(sink: RecordingSink) -> list[Emitted]:
 
 
 def check_source(source: FrameSource, *, min_frames: int = 1) -> list[Frame]:
-    """Contract: a source yields Frames in non-decreasing time order; returns them."""
+    """Contract: a source that yields frames passes its own preflight, and yields Frames in
+    non-decreasing time order; returns them."""
+    source.preflight()
     frames = list(source.frames())
     source.close()
     assert len(frames) >= min_frames, f"expected ≥ {min_frames} frames, got {len(frames)}"

@@ -151,6 +151,28 @@ def test_truncated_mcap_is_read_up_to_its_last_complete_chunk(make_bag, caplog):
     assert "has no MCAP footer" in caplog.text
 
 
+def test_preflight_checks_path_and_topics_of_every_format_without_reading_frames(
+    make_bag, input_format, monkeypatch
+):
+    bag = make_bag(input_format)
+    monkeypatch.setattr(BagSource, "_first_pass", lambda *_: pytest.fail("preflight read frames"))
+    _source(bag).preflight()
+    with pytest.raises(SourceError, match="has no image topic '/nope'"):
+        _source(bag, image_topic="/nope").preflight()
+    with pytest.raises(SourceError, match=r"does not exist; check source\.path"):
+        BagSource(BagSource.Config(path=str(bag.path) + "_missing")).preflight()
+
+
+def test_preflight_of_an_interrupted_mcap_checks_only_its_path(make_bag, monkeypatch):
+    """Only a scan of every chunk lists its topics: frames() does that once, not preflight."""
+    bag = make_bag("mcap", n_frames=10, size=(64, 48))
+    _truncate(bag.path, keep=0.7)
+    monkeypatch.setattr(
+        "flint.io.bag_reader.SalvagedMcap.__init__", lambda *_: pytest.fail("preflight scanned")
+    )
+    _source(bag, image_topic="/nope").preflight()
+
+
 def test_rosbag2_directory_without_metadata(make_bag):
     bag = make_bag("rosbag2-sqlite3")
     (bag.path / "metadata.yaml").unlink()

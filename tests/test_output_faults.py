@@ -23,6 +23,8 @@ from flint.cli import main
 from flint.core.heads import TraversabilityMLP
 from flint.io.bag_reader import open_bag
 from flint.io.checkpoint import HeadMetadata, save_head
+from flint.io.outputs import OutputError
+from flint.io.rosbag2_writer import BagWriter
 from flint.plugins.backbones.efficientnet import EfficientNetLite0
 
 
@@ -94,6 +96,112 @@ def test_out_in_a_folder_the_user_cannot_write_is_an_error(
     err = one_error_line(capsys)
     assert f"cannot write out={out}" in err and str(locked) in err
     assert not out.exists()
+
+
+def folder_refusing_new_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A folder whose permission bits say this user may write there while creating a file or
+    folder in it fails, as on an NFS share that squashes root: /proc as root; for another user
+    a read-only folder with ``os.access`` answering yes."""
+    if os.geteuid() == 0:
+        if not os.access("/proc", os.W_OK):
+            pytest.skip("/proc is not writable by its permission bits here")
+        return Path("/proc")
+    locked = tmp_path / "squashed"
+    locked.mkdir(mode=0o555)
+    monkeypatch.setattr(os, "access", lambda *_args, **_kwargs: True)
+    return locked
+
+
+def test_a_folder_refusing_new_files_despite_its_permission_bits_is_an_error(
+    tmp_path: Path,
+    make_bag: Callable[..., Any],
+    run_args: Callable[..., list[str]],
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    refusing = folder_refusing_new_files(tmp_path, monkeypatch)
+    out = refusing / "flint-run"
+    assert main(run_args(make_bag(n_frames=2), out)) == 2
+    err = one_error_line(capsys)
+    assert f"cannot write out={out}: a folder cannot be created in {refusing}" in err
+    assert not out.exists()
+    assert not [p for p in refusing.iterdir() if p.name.startswith(".flint-probe-")]
+
+
+def test_a_bag_writer_that_cannot_create_its_folder_raises_an_output_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = folder_refusing_new_files(tmp_path, monkeypatch) / "flint-run" / "costmap_bag"
+    with pytest.raises(OutputError, match=f"cannot write {path}"):
+        BagWriter(path, "rosbag2-mcap").open()
+
+
+@pytest.mark.parametrize(
+    ("fault", "expected"),
+    [
+        ("no such log", "bag {bad} does not exist"),
+        ("no such image topic", "has no image topic '/no_camera'"),
+        ("sink path not writable", "cannot write sink.mcap.path="),
+        ("png path not writable", "cannot write sink.png.path="),
+    ],
+)
+def test_a_bad_source_or_sink_is_reported_before_the_backbone_loads(
+    fault: str,
+    expected: str,
+    tmp_path: Path,
+    make_bag: Callable[..., Any],
+    run_args: Callable[..., list[str]],
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A first run compiles its backbone for seconds to a minute: a mistyped log, topic or
+    output path must not wait for that."""
+
+    def no_backbone(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError("the backbone was loaded before the source and sinks were checked")
+
+    bag = make_bag(n_frames=2)
+    bad, extra = bag.path, []
+    if fault == "no such log":
+        bad = tmp_path / "missing_bag"
+    elif fault == "no such image topic":
+        extra = ["source.image_topic=/no_camera"]
+    else:
+        refusing = folder_refusing_new_files(tmp_path, monkeypatch)
+        if fault == "sink path not writable":
+            extra = [f"sink.mcap.path={refusing / 'bag'}"]
+        else:
+            extra = ["sink=[mcap,png]", f"sink.png.path={refusing / 'pictures'}"]
+    monkeypatch.setattr(EfficientNetLite0, "__init__", no_backbone)
+    assert main(run_args(bad, tmp_path / "run", *extra)) == 2
+    assert expected.format(bad=bad) in one_error_line(capsys)
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    ("option", "expected"),
+    [
+        ("threads=-1", "threads must be 0 (auto"),
+        ("prefetch=-2", "prefetch=-2"),
+        ("max_frames=-1", "max_frames=-1"),
+        ("batch_size=0", "batch_size=0"),
+    ],
+)
+def test_a_negative_count_is_an_error_before_anything_loads(
+    option: str,
+    expected: str,
+    tmp_path: Path,
+    make_bag: Callable[..., Any],
+    run_args: Callable[..., list[str]],
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def no_backbone(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError("the backbone was loaded despite a bad option")
+
+    monkeypatch.setattr(EfficientNetLite0, "__init__", no_backbone)
+    assert main(run_args(make_bag(n_frames=2), tmp_path / "run", option)) == 2
+    assert expected in one_error_line(capsys)
 
 
 @pytest.mark.parametrize(

@@ -332,6 +332,11 @@ class CostmapSink(Plugin):
     def open(self) -> None:
         """Acquire the output (file, publisher); called once before the first write."""
 
+    def preflight(self) -> None:
+        """Raise the problems :meth:`open` would find without acquiring anything (an output
+        path that cannot be written), so a command reports them before it loads the backbone.
+        Default: none."""
+
     @abstractmethod
     def write(self, estimate: Estimate) -> None:
         """Emit one frame's costmaps (and whatever else the sink shows)."""
@@ -380,6 +385,11 @@ class FrameSource(Plugin):
     @abstractmethod
     def frames(self) -> Iterator[Frame]:
         """Iterate over the usable frames."""
+
+    def preflight(self) -> None:
+        """Raise the whole-source problems found without reading frames (a missing log, no such
+        topic), so a command reports them before it loads the backbone (seconds to a minute
+        for a first compile). :meth:`frames` still checks everything itself. Default: none."""
 
     def future(self, stamp_ns: int, horizon_s: float, step_s: float = 0.05) -> Trajectory:
         """The robot's base poses in odom from ``stamp_ns`` over ``horizon_s`` (offline sources

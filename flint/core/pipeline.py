@@ -141,6 +141,17 @@ class RunSummary:
         return "\n".join([*lines, text])
 
 
+def check_run_counts(*, batch_size: int, max_frames: int, prefetch: int) -> None:
+    """ConfigError unless ``batch_size`` >= 1, ``max_frames`` >= 0 (0: all) and ``prefetch``
+    >= -1 (-1: auto, as ``flint run`` resolves it)."""
+    if batch_size < 1 or max_frames < 0 or prefetch < -1:
+        raise ConfigError(
+            "batch_size must be 1 or more, max_frames 0 (all) or more and prefetch -1 (auto), "
+            f"0 (off) or frames ahead; got batch_size={batch_size}, max_frames={max_frames}, "
+            f"prefetch={prefetch}"
+        )
+
+
 class Pipeline:
     """Runs one backbone and any number of heads per frame and hands estimates to the sinks."""
 
@@ -263,6 +274,7 @@ class Pipeline:
         asked. ``overlap`` runs the heads, IPM and sinks of a batch on a second thread while
         the backbone encodes the next batch (estimates still reach the sinks in order).
         """
+        check_run_counts(batch_size=batch_size, max_frames=max_frames, prefetch=prefetch)
         summary = RunSummary(head_precision=self.bank.precision)
         t0 = time.perf_counter()
         opened: list[CostmapSink] = []

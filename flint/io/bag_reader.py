@@ -234,9 +234,9 @@ def _storage_file(path: Path) -> Path:
     return files[0]
 
 
-@contextmanager
-def open_bag(path: Path) -> Iterator[BagLog]:
-    """Open any supported bag for reading; SourceError says what is wrong and what to do."""
+def bag_storage(path: Path) -> Path:
+    """What :func:`open_bag` opens for ``path`` (the path, or its lone storage file), after the
+    checks that need no reading of it; SourceError says what is wrong and what to do."""
     if not path.exists():
         raise SourceError(f"bag {path} does not exist; check source.path")
     target = _storage_file(path)
@@ -245,7 +245,20 @@ def open_bag(path: Path) -> Iterator[BagLog]:
             f"bag {target} is empty (0 bytes): nothing was recorded into it (or the copy failed); "
             "record or copy it again"
         )
-    if target.suffix == ".mcap" and not has_footer(target):
+    return target
+
+
+def is_salvaged(target: Path) -> bool:
+    """Whether :func:`open_bag` reads ``target`` (from :func:`bag_storage`) by scanning its
+    chunks, an MCAP file whose writer was interrupted before the footer."""
+    return target.suffix == ".mcap" and not has_footer(target)
+
+
+@contextmanager
+def open_bag(path: Path) -> Iterator[BagLog]:
+    """Open any supported bag for reading; SourceError says what is wrong and what to do."""
+    target = bag_storage(path)
+    if is_salvaged(target):
         log.warning(
             "%s has no MCAP footer (its writer was interrupted); reading its complete chunks",
             target,

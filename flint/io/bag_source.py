@@ -26,7 +26,7 @@ from flint.core.robot import RobotGeometry
 from flint.core.trajectory import Trajectory, nearest
 from flint.core.types import CameraModel, Frame
 from flint.io import ros_convert as rc
-from flint.io.bag_reader import BagLog, Undecodable, open_bag
+from flint.io.bag_reader import BagLog, Undecodable, bag_storage, is_salvaged, open_bag
 from flint.io.ground_truth import GroundTruthMatcher
 from flint.io.tf_tree import NoTfPath, TfTree
 
@@ -124,6 +124,14 @@ class BagSource(FrameSource):
         log.info(
             "%s: %d frames, skipped %s", self.path, self.stats.delivered, dict(self.stats.skipped)
         )
+
+    def preflight(self) -> None:
+        """The path and the topics, from the bag's index (an interrupted MCAP, which only a
+        scan of all its chunks can list, gets the path checks only)."""
+        if is_salvaged(bag_storage(self.path)):
+            return
+        with open_bag(self.path) as bag:
+            self._check_topics(bag.topics)
 
     # --- checks and first pass ----------------------------------------------------------
 

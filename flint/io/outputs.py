@@ -2,8 +2,10 @@
 
 A run that cannot write its output should fail before it reads a frame, and a run that fails
 for any reason before its first frame should leave nothing behind (an empty bag folder would
-block the rerun with the same ``out=``). :func:`check_writable` finds, without creating
-anything, the folder a path would be made in and says what is wrong with it.
+block the rerun with the same ``out=``). :func:`check_writable` finds the folder a path would be
+made in and says what is wrong with it, creating nothing there but a probe it removes at once
+(permission bits do not tell root, or a user on an NFS share that squashes root, whether the
+folder takes new files).
 :class:`OutputError` is what a write that fails on the way (a full disk) becomes.
 """
 
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import errno
 import os
+import tempfile
 from pathlib import Path
 
 from flint.core.errors import ConfigError, OutputError
@@ -26,7 +29,8 @@ def _existing_ancestor(path: Path) -> Path:
 
 
 def check_writable(path: str | Path, key: str, *, folder: bool = True) -> Path:
-    """``path`` (not yet created) as an absolute path, after checking it can be made there.
+    """``path`` as an absolute path, after checking it can be made there (or, for an existing
+    folder, filled): a probe folder is created there and removed.
 
     ``key`` is the option that set it (``out``, ``sink.mcap.path``), named in the error.
     ``folder``: the output is a folder, so an existing file there is refused. Raises
@@ -45,6 +49,14 @@ def check_writable(path: str | Path, key: str, *, folder: bool = True) -> Path:
             f"cannot write {key}={path}: this user may not create files in {ancestor}; "
             f"choose a writable folder ({key}=<folder>)"
         )
+    where = target if folder and target.is_dir() else ancestor  # what the output is made in
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".flint-probe-", dir=where))
+    except OSError as exc:
+        raise ConfigError(
+            f"cannot write {key}={path}: a folder cannot be created in {where} "
+            f"({exc.strerror or exc}); choose a writable folder ({key}=<folder>)"
+        ) from exc
     return target
 
 

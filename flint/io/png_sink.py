@@ -145,8 +145,11 @@ class PngSink(CostmapSink):
 
     def open(self) -> None:
         """Check the folder can be made; it is created at the first picture."""
-        check_writable(self.config.path, f"sink.{self.name}.path")
+        self.preflight()
         self._count = 0
+
+    def preflight(self) -> None:
+        check_writable(self.config.path, f"sink.{self.name}.path")
 
     def write(self, estimate: Estimate) -> None:
         self._count += 1

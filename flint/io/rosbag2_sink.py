@@ -91,6 +91,9 @@ class Rosbag2Sink(CostmapSink):
         self._static_frames.clear()
         self._count = 0
 
+    def preflight(self) -> None:
+        self._check_path()
+
     def _check_path(self) -> None:
         cfg, key = self.config, f"sink.{self.name}"
         path = Path(cfg.path)

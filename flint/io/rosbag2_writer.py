@@ -338,11 +338,11 @@ class BagWriter:
         """Create the output (removing an old bag there only when ``overwrite``)."""
         if self._backend is not None:
             raise BagWriterError(f"bag {self.path} is already open")
-        _prepare_output(self.path, self._overwrite)
-        backend = self._factory(self.path, self.typestore, self._chunk_bytes)
-        if self._compress:
-            backend.compress()
         try:
+            _prepare_output(self.path, self._overwrite)
+            backend = self._factory(self.path, self.typestore, self._chunk_bytes)
+            if self._compress:
+                backend.compress()
             backend.open()
         except OSError as exc:
             raise output_error(self.path, exc) from exc

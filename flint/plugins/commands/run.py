@@ -23,7 +23,7 @@ from flint.core.hookspecs import Register, hookimpl
 from flint.core.interfaces import Backbone
 from flint.core.interrupts import Interrupted
 from flint.core.ipm import GridSpec
-from flint.core.pipeline import Pipeline, RunSummary
+from flint.core.pipeline import Pipeline, RunSummary, check_run_counts
 from flint.core.threads import available_cpus
 from flint.io.outputs import check_writable, output_error
 from flint.io.rosbag2_sink import record_live_sinks
@@ -78,6 +78,9 @@ class RunCommand(Command):
         opts: RunOptions = top_level_options(RunOptions, cfg)
         resolve_precision(opts.head_precision)  # a bad value fails before anything is loaded
         overlap_choice(opts.overlap)
+        check_run_counts(
+            batch_size=opts.batch_size, max_frames=opts.max_frames, prefetch=opts.prefetch
+        )
         out = check_writable(opts.out, "out")  # before anything is opened or created
         governor = apply_process_options(opts.log_level, opts.threads)
         reg = self.registry
@@ -90,7 +93,10 @@ class RunCommand(Command):
             )
         grid = build_config_for(GridSpec, cfg.costmap)
         source = build_plugin(reg, "source", cfg.source)
+        source.preflight()  # a wrong path or topic fails before the backbone's compile
         sinks = record_live_sinks(list(build_group(reg, "sink", cfg).values()))
+        for sink in sinks:
+            sink.preflight()  # an output path that cannot be written, the same
         backbone = build_plugin(reg, "backbone", cfg.backbone)
         pipeline = Pipeline(
             backbone,
