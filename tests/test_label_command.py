@@ -170,6 +170,58 @@ def test_train_refuses_labels_whose_features_another_backbone_replaced(
     )
 
 
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["train", "strategy=traj", "train.epochs=0"], "train.epochs must be 1 or more, got 0"),
+        (["train", "strategy=traj", "train.lr=-1"], "train.lr must be > 0, got -1.0"),
+        (["train", "strategy=traj", "train.batch_size=0"], "train.batch_size must be 1 or more"),
+        (["train", "strategy=traj", "max_patches=-1"], "max_patches must be 0 (all) or more"),
+        (["eval", "driven-cost", "horizon_s=-1", "every=0"], "horizon_s must be > 0 seconds"),
+        (["eval", "driven-cost", "tie_weight=2"], "tie_weight must be in [0, 1], got 2.0"),
+        (["eval", "zero-shot", "threshold=1.5"], "threshold must be in [0, 1], got 1.5"),
+        (["eval", "zero-shot", "max_frames=-2"], "max_frames must be 0 (all) or more, got -2"),
+    ],
+)
+def test_train_and_eval_refuse_a_bad_number_before_any_work(
+    args, expected, tmp_path, capsys, monkeypatch
+) -> None:
+    """Before labels, logs or heads are read: none of the paths given here exist."""
+    missing = tmp_path / "missing"
+    paths = [f"labels={missing}"] if args[0] == "train" else [f"heads=[{missing}]"]
+    paths += [f"data={missing}"] if args[0] == "eval" else []
+    assert cli.main([*args, *paths, *SMALL[1:]]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("flint: error:") and "Traceback" not in err, err
+    assert expected in err
+    if args == ["eval", "driven-cost", "horizon_s=-1", "every=0"]:
+        assert "every must be 1 or more, got 0" in err  # every broken rule, in one line
+
+
+def test_train_refuses_an_output_it_cannot_write_before_training(make_bag, tmp_path, capsys):
+    bag = make_bag(n_frames=25)
+    assert _label(bag, tmp_path / "labels", "strategy=[traj]") == 0
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file where the heads' folder would go")
+    out = blocker / "traj.safetensors"
+    rc = cli.main(
+        ["train", "strategy=traj", f"labels={tmp_path / 'labels'}", f"out={out}", *SMALL[1:]]
+    )
+    assert rc == 2
+    assert f"cannot write out={out}: {blocker} is a file, not a folder" in capsys.readouterr().err
+
+
+def test_a_head_that_cannot_be_saved_is_an_output_error(tmp_path) -> None:
+    from flint.core.errors import OutputError
+    from flint.core.heads import TraversabilityMLP
+    from flint.io.checkpoint import HeadMetadata, save_head
+
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file where the folder would go")
+    with pytest.raises(OutputError, match="cannot write"):
+        save_head(blocker / "h.safetensors", TraversabilityMLP(8), HeadMetadata("b", 8, "traj"))
+
+
 def test_eval_refuses_a_file_that_is_no_flint_checkpoint(tmp_path, capsys) -> None:
     fake = tmp_path / "head.safetensors"
     fake.write_bytes(b"not a checkpoint at all")

@@ -44,3 +44,11 @@ class SourceError(FlintError):
 class OutputError(FlintError):
     """An output cannot be written (disk full, folder not writable); the run stops, keeping what
     it wrote."""
+
+
+def require_options(command: str, *rules: tuple[bool, str]) -> None:
+    """A :class:`ConfigError` naming every ``(holds, "what the option must be")`` rule that does
+    not hold, so a bad number fails before anything loads; nothing when all hold."""
+    broken = [what for holds, what in rules if not holds]
+    if broken:
+        raise ConfigError(f"{command}: " + "; ".join(broken))

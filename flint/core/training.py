@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from flint.core.errors import ConfigError, require_options
 from flint.core.heads import TraversabilityMLP
 
 
@@ -28,6 +29,18 @@ class TrainConfig:
     """Patches per optimiser step."""
     seed: int = 0
     """Seed of the initial weights and the shuffling."""
+
+
+def check_train_config(cfg: TrainConfig) -> None:
+    """ConfigError unless ``cfg`` can train: at least one epoch, a positive learning rate and
+    batch, a weight decay of 0 or more."""
+    require_options(
+        "train",
+        (cfg.epochs >= 1, f"train.epochs must be 1 or more, got {cfg.epochs}"),
+        (cfg.lr > 0, f"train.lr must be > 0, got {cfg.lr}"),
+        (cfg.weight_decay >= 0, f"train.weight_decay must be 0 or more, got {cfg.weight_decay}"),
+        (cfg.batch_size >= 1, f"train.batch_size must be 1 or more, got {cfg.batch_size}"),
+    )
 
 
 Batches = Callable[[int], Iterable[tuple[torch.Tensor, torch.Tensor]]]
@@ -64,6 +77,7 @@ def train_mlp(
     """Train a (feature_dim -> 512 -> 1) head with BCE-with-logits and AdamW, the learning rate
     cosine-annealed over ``config.epochs * steps_per_epoch`` steps; keeps the epoch with the best
     validation AUROC (``val``: features (N, D), binary labels (N,))."""
+    check_train_config(config)
     torch.manual_seed(config.seed)
     mlp = TraversabilityMLP(feature_dim)
     opt = torch.optim.AdamW(mlp.parameters(), lr=config.lr, weight_decay=config.weight_decay)
@@ -94,8 +108,8 @@ def train_mlp(
             best = (score, epoch, {k: v.clone() for k, v in mlp.state_dict().items()})
         if on_epoch is not None:
             on_epoch(result)
-    if best is None:
-        raise ValueError("no epochs to train (train.epochs must be at least 1)")
+    if best is None:  # no epoch ran: check_train_config refuses that first
+        raise ConfigError("no epochs to train (train.epochs must be at least 1)")
     mlp.load_state_dict(best[2])
     return FitResult(mlp.eval(), best[1], history)
 

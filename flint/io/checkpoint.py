@@ -16,8 +16,9 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
 from flint import __version__
-from flint.core.errors import CheckpointError
+from flint.core.errors import CheckpointError, OutputError
 from flint.core.heads import MLPHead, TraversabilityMLP
+from flint.io.outputs import output_error
 
 FORMAT = "flint-head/1"
 _META_KEY = "flint"
@@ -40,9 +41,16 @@ class HeadMetadata:
 def save_head(path: str | Path, mlp: TraversabilityMLP, meta: HeadMetadata) -> Path:
     """Write ``mlp``'s weights and ``meta`` to ``path`` (a ``.safetensors`` file)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tensors = {k: v.detach().contiguous().cpu() for k, v in mlp.state_dict().items()}
-    save_file(tensors, str(path), metadata={_META_KEY: json.dumps(asdict(meta), sort_keys=True)})
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save_file(
+            tensors, str(path), metadata={_META_KEY: json.dumps(asdict(meta), sort_keys=True)}
+        )
+    except OSError as exc:
+        raise output_error(path, exc) from exc
+    except SafetensorError as exc:  # its own I/O errors (it writes a temporary file, then renames)
+        raise OutputError(f"cannot write {path}: {exc}") from exc
     return path
 
 

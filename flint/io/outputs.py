@@ -53,9 +53,10 @@ def check_writable(path: str | Path, key: str, *, folder: bool = True) -> Path:
     try:
         os.rmdir(tempfile.mkdtemp(prefix=".flint-probe-", dir=where))
     except OSError as exc:
+        choose = f"{key}=<folder>" if folder else f"{key}=<path in a writable folder>"
         raise ConfigError(
             f"cannot write {key}={path}: a folder cannot be created in {where} "
-            f"({exc.strerror or exc}); choose a writable folder ({key}=<folder>)"
+            f"({exc.strerror or exc}); choose another ({choose})"
         ) from exc
     return target
 

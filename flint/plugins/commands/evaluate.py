@@ -17,7 +17,7 @@ import numpy as np
 from flint.assemble import apply_process_options, build_plugin, top_level_options
 from flint.core.command import Command
 from flint.core.driven_cost import summarise
-from flint.core.errors import ConfigError
+from flint.core.errors import ConfigError, require_options
 from flint.core.hookspecs import Register, hookimpl
 from flint.core.interfaces import Head
 from flint.evaluate.figures import overlay_sheet, plot_curves
@@ -64,6 +64,13 @@ class ZeroShotCommand(Command):
 
     def run(self, cfg: Any) -> int:
         opts: ZeroShotOptions = top_level_options(ZeroShotOptions, cfg)
+        require_options(
+            "flint eval zero-shot",
+            (0 <= opts.threshold <= 1, f"threshold must be in [0, 1], got {opts.threshold}"),
+            (opts.pixels_per_frame >= 0, "pixels_per_frame must be 0 (all) or more"),
+            (opts.max_frames >= 0, f"max_frames must be 0 (all) or more, got {opts.max_frames}"),
+            (opts.overlays >= 0, f"overlays must be 0 or more, got {opts.overlays}"),
+        )
         apply_process_options(opts.log_level, opts.threads)
         if not opts.data:
             raise ConfigError("flint eval zero-shot needs data=<RELLIS-3D folder>")
@@ -175,6 +182,14 @@ class DrivenCostCommand(Command):
 
     def run(self, cfg: Any) -> int:
         opts: DrivenCostOptions = top_level_options(DrivenCostOptions, cfg)
+        require_options(
+            "flint eval driven-cost",
+            (opts.horizon_s > 0, f"horizon_s must be > 0 seconds, got {opts.horizon_s}"),
+            (opts.alternatives >= 1, f"alternatives must be 1 or more, got {opts.alternatives}"),
+            (opts.every >= 1, f"every must be 1 or more, got {opts.every}"),
+            (opts.max_frames >= 0, f"max_frames must be 0 (all) or more, got {opts.max_frames}"),
+            (0 <= opts.tie_weight <= 1, f"tie_weight must be in [0, 1], got {opts.tie_weight}"),
+        )
         apply_process_options(opts.log_level, opts.threads)
         if opts.data is None:
             raise ConfigError("flint eval driven-cost needs data=<folder of logs>")

@@ -19,10 +19,11 @@ from tqdm import tqdm
 
 from flint.assemble import apply_process_options, top_level_options
 from flint.core.command import Command
-from flint.core.errors import ConfigError
+from flint.core.errors import ConfigError, require_options
 from flint.core.hookspecs import Register, hookimpl
-from flint.core.training import EpochResult, TrainConfig, train_mlp
+from flint.core.training import EpochResult, TrainConfig, check_train_config, train_mlp
 from flint.io.checkpoint import HeadMetadata, save_head
+from flint.io.outputs import check_writable
 from flint.label.dataset import LabelSet
 from flint.label.store import write_json_atomic
 
@@ -73,6 +74,13 @@ class TrainCommand(Command):
 
     def run(self, cfg: Any) -> int:
         opts: TrainOptions = top_level_options(TrainOptions, cfg)
+        check_train_config(opts.train)
+        require_options(
+            "flint train",
+            (opts.max_patches >= 0, f"max_patches must be 0 (all) or more, got {opts.max_patches}"),
+            (opts.val_patches >= 1, f"val_patches must be 1 or more, got {opts.val_patches}"),
+            (opts.buffer_chunks >= 1, f"buffer_chunks must be 1 or more, got {opts.buffer_chunks}"),
+        )
         apply_process_options(opts.log_level, opts.threads)
         chosen = list(cfg.get("strategy") or {})
         if len(chosen) != 1:
@@ -80,6 +88,8 @@ class TrainCommand(Command):
                 f"flint train learns one strategy's labels: pass strategy=<name> (got {chosen or 'none'})"
             )
         strategy = str(chosen[0])
+        out = Path(opts.out or f"heads/{strategy}.safetensors")
+        check_writable(out, "out", folder=False)  # before minutes of training, not after
         data = LabelSet(opts.labels, strategy)
         if opts.validate:
             train_runs, val_runs = data.runs("train"), data.runs("val")
@@ -135,7 +145,6 @@ class TrainCommand(Command):
             training=report,
             dataset_fingerprint=data.fingerprint,
         )
-        out = Path(opts.out or f"heads/{strategy}.safetensors")
         save_head(out, result.mlp, meta)
         write_json_atomic(out.with_suffix(".json"), report)
         print(
