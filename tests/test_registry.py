@@ -184,6 +184,17 @@ def test_create_validates_options() -> None:
         reg.create("sink", "optioned", {"size": "many"})
 
 
+def test_a_required_option_left_out_names_the_command_line_key() -> None:
+    reg = Registry.load()
+    with pytest.raises(
+        ConfigError,
+        match=r"backbone 'dinov3_vits16' needs 'weights' \(no default\): pass backbone\.weights=",
+    ):
+        reg.create("backbone", "dinov3_vits16", {})
+    with pytest.raises(ConfigError, match=r"pass head\.mlp\.checkpoint=<value>"):
+        reg.create("head", "mlp", {"checkpoint": "???"})
+
+
 def test_label_strategy_kind_is_checked() -> None:
     class P:
         @hookimpl

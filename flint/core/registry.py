@@ -213,7 +213,11 @@ class Registry:
     ) -> Any:
         """Instantiate a registered object from its options, validated against its ``Config``."""
         cls = self.get(kind, name)
-        return cls.from_config(build_config(cls, options or {}, f"{kind} '{name}'"))
+        info = PLUGIN_KINDS.get(kind)
+        prefix = ""
+        if info is not None and info.group:
+            prefix = f"{info.group}.{name}." if info.several else f"{info.group}."
+        return cls.from_config(build_config(cls, options or {}, f"{kind} '{name}'", prefix))
 
     def all(self) -> list[PluginInfo]:
         return [
@@ -295,8 +299,12 @@ SELECTOR_KEY = "name"
 """The key of a config node that selects the plugin rather than configuring it (every group)."""
 
 
-def build_config(cls: type[Plugin], options: Mapping[str, Any] | DictConfig, what: str) -> Any:
-    """Merge ``options`` over ``cls.Config``'s defaults; unknown keys and bad types are errors."""
+def build_config(
+    cls: type[Plugin], options: Mapping[str, Any] | DictConfig, what: str, prefix: str = ""
+) -> Any:
+    """Merge ``options`` over ``cls.Config``'s defaults; unknown keys, bad types and required
+    options left out are errors (``prefix``: the options' path on the command line, such as
+    ``backbone.``, for the message)."""
     if isinstance(options, DictConfig):
         raw = OmegaConf.to_container(options, resolve=True)
         opts = {str(k): v for k, v in raw.items()} if isinstance(raw, dict) else {}
@@ -311,6 +319,18 @@ def build_config(cls: type[Plugin], options: Mapping[str, Any] | DictConfig, wha
         raise ConfigError(
             f"{what} has no option {', '.join(map(repr, unknown))}; its options are: "
             f"{', '.join(fields) or 'none'}.{hint}"
+        )
+    required = [
+        f.name
+        for f in dataclasses.fields(cls.Config)
+        if f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+        and opts.get(f.name, "???") == "???"
+    ]
+    if required:
+        given = " ".join(f"{prefix}{name}=<value>" for name in required)
+        raise ConfigError(
+            f"{what} needs {', '.join(map(repr, required))} (no default): pass {given}"
         )
     try:
         merged = OmegaConf.merge(OmegaConf.structured(cls.Config), opts)

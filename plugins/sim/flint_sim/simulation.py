@@ -85,7 +85,10 @@ def _divider(physics_hz: int, rate: float, what: str) -> int:
 
 def world_seed(seed: int, biome: str) -> np.random.SeedSequence:
     """The seed sequence of one world: the seed salted by the biome's name, so the same seed in
-    two biomes gives two different trails and drives (a zero-shot test is not a repaint)."""
+    two biomes gives two different trails and drives (a zero-shot test is not a repaint).
+    A negative seed is a ConfigError."""
+    if int(seed) < 0:
+        raise ConfigError(f"a world's seed must be 0 or more, got seed={seed}")
     return np.random.SeedSequence([int(seed), zlib.crc32(biome.encode())])
 
 

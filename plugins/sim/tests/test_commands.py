@@ -70,6 +70,13 @@ def test_record_command_without_out_says_what_to_pass() -> None:
         SimRecord(registry=Registry.load()).run(cfg)
 
 
+def test_a_negative_world_seed_is_an_error_not_a_numpy_traceback(tmp_path: Path) -> None:
+    for command, name in ((SimRecord, "sim_record"), (SimPreview, "sim_preview")):
+        cfg = _compose(name, ["seed=-1", f"out={tmp_path / 'x'}", *SMALL])
+        with pytest.raises(ConfigError, match="seed must be 0 or more, got seed=-1"):
+            command(registry=Registry.load()).run(cfg)
+
+
 def test_misspelled_option_is_an_error(tmp_path: Path) -> None:
     cfg = OmegaConf.create({"out": str(tmp_path / "x"), "durration": 3})
     with pytest.raises(ConfigError, match="durration"):
