@@ -34,6 +34,7 @@ from flint.core.errors import ConfigError
 from flint.core.kinds import PLUGIN_KINDS
 from flint.core.registry import SELECTOR_KEY, Registry, build_config
 from flint.core.threads import ThreadGovernor
+from flint.io.outputs import output_error
 
 __all__ = [
     "apply_process_options",
@@ -105,7 +106,10 @@ def top_level_options(cls: type, cfg: DictConfig) -> Any:
 def write_report(path: str, report: Any) -> Path:
     """Write ``report`` as indented JSON to ``path`` (folders made) and say where."""
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=2))
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(report, indent=2))
+    except OSError as exc:
+        raise output_error(out, exc) from exc
     print(f"report: {out}")
     return out

@@ -128,6 +128,38 @@ def test_a_folder_refusing_new_files_despite_its_permission_bits_is_an_error(
     assert not [p for p in refusing.iterdir() if p.name.startswith(".flint-probe-")]
 
 
+@pytest.mark.parametrize(
+    ("command", "target"),
+    [
+        (["label", "strategy=[traj]"], "out"),
+        (["label", "strategy=[traj]", "out={tmp}/labels"], "cache"),
+        (["train", "strategy=traj", "labels={tmp}"], "head.safetensors"),
+        (["eval", "zero-shot", "heads=[{tmp}/h.safetensors]", "data={tmp}"], "out"),
+        (["eval", "driven-cost", "heads=[{tmp}/h.safetensors]", "data={tmp}"], "out"),
+        (["report", "labels={tmp}"], "report.html"),
+        (["sim", "record", "duration=1"], "out"),
+        (["sim", "preview"], "sheet.png"),
+        (["sim", "audit", "logs=[{tmp}/log]"], "audit.json"),
+    ],
+)
+def test_every_command_refuses_an_output_it_cannot_write_before_any_work(
+    command: list[str],
+    target: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """No log, label or head named here exists: the output is checked first."""
+    refusing = folder_refusing_new_files(tmp_path, monkeypatch)
+    args = [a.format(tmp=tmp_path) for a in command]
+    key = "cache" if target == "cache" else "out"
+    where = refusing / ("features" if target == "cache" else target)
+    assert main([*args, f"{key}={where}"]) == 2
+    err = one_error_line(capsys)
+    assert f"cannot write {key}={where}" in err
+    assert not where.exists()
+
+
 def test_a_bag_writer_that_cannot_create_its_folder_raises_an_output_error(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

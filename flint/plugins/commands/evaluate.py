@@ -37,6 +37,7 @@ from flint.evaluate.tasks import (
 )
 from flint.evaluate.zero_shot import curves, pixel_metrics
 from flint.executor import Outcome, Task, build_executor
+from flint.io.outputs import check_writable
 from flint.io.rellis3d import Rellis3D
 from flint.label.runs import find_runs
 
@@ -71,6 +72,7 @@ class ZeroShotCommand(Command):
             (opts.max_frames >= 0, f"max_frames must be 0 (all) or more, got {opts.max_frames}"),
             (opts.overlays >= 0, f"overlays must be 0 or more, got {opts.overlays}"),
         )
+        check_writable(opts.out, "out")
         apply_process_options(opts.log_level, opts.threads)
         if not opts.data:
             raise ConfigError("flint eval zero-shot needs data=<RELLIS-3D folder>")
@@ -190,6 +192,7 @@ class DrivenCostCommand(Command):
             (opts.max_frames >= 0, f"max_frames must be 0 (all) or more, got {opts.max_frames}"),
             (0 <= opts.tie_weight <= 1, f"tie_weight must be in [0, 1], got {opts.tie_weight}"),
         )
+        check_writable(opts.out, "out")
         apply_process_options(opts.log_level, opts.threads)
         if opts.data is None:
             raise ConfigError("flint eval driven-cost needs data=<folder of logs>")

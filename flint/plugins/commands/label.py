@@ -27,7 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 from flint.assemble import apply_process_options, build_group, build_plugin, top_level_options
 from flint.config import config_groups
 from flint.core.command import Command
-from flint.core.errors import ConfigError, FlintError
+from flint.core.errors import ConfigError, FlintError, require_options
 from flint.core.hookspecs import Register, hookimpl
 from flint.core.interfaces import Backbone, FrameSource, LabelStrategy
 from flint.core.registry import SELECTOR_KEY, Registry
@@ -36,6 +36,7 @@ from flint.executor import Executor, Outcome, Task, Work, build_executor
 from flint.executor.base import OnOutcome
 from flint.executor.timeline import mark
 from flint.io.bag_reader import open_bag
+from flint.io.outputs import check_writable
 from flint.label.cache import FeatureCache, HoodOptions
 from flint.label.job import (
     Chunk,
@@ -129,6 +130,17 @@ class LabelCommand(Command):
     def run(self, cfg: Any) -> int:
         mark("driver: command starts")
         opts: LabelOptions = top_level_options(LabelOptions, cfg)
+        require_options(
+            "flint label",
+            (
+                opts.chunk_frames >= 0,
+                f"chunk_frames must be 0 (off) or more, got {opts.chunk_frames}",
+            ),
+            (opts.figure >= -1, f"figure must be a frame index or -1 (none), got {opts.figure}"),
+        )
+        check_writable(opts.out, "out")  # before any log is read
+        if opts.cache:
+            check_writable(opts.cache, "cache")
         apply_process_options(opts.log_level, opts.threads)
         if opts.data is None:
             raise ConfigError("flint label needs data=<folder of logs> (or data=[a.mcap,b.mcap])")

@@ -12,6 +12,7 @@ from flint.core.command import Command
 from flint.core.errors import ConfigError
 from flint.core.hookspecs import Register, hookimpl
 from flint.evaluate.report import build_report
+from flint.io.outputs import check_writable, output_error
 
 
 @dataclass
@@ -58,6 +59,7 @@ class ReportCommand(Command):
             raise ConfigError(f"not a folder: {', '.join(missing)}")
         if not any(folders.values()) and not opts.pictures:
             raise ConfigError("nothing to report: pass labels=, heads=, eval=, arena= or pictures=")
+        check_writable(opts.out, "out", folder=False)
         page = build_report(
             folders["labels"],
             folders["heads"],
@@ -67,8 +69,11 @@ class ReportCommand(Command):
             folders["arena"],
         )
         out = Path(opts.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(page)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(page)
+        except OSError as exc:
+            raise output_error(out, exc) from exc
         print(f"report: {out}")
         return 0
 

@@ -10,6 +10,7 @@ from typing import Any, ClassVar
 
 from flint.assemble import write_report
 from flint.core.command import Command
+from flint.io.outputs import check_writable
 from flint_sim.audit import AuditConfig
 from flint_sim.config import PreviewConfig, RecordConfig, to_dataclass
 
@@ -28,6 +29,9 @@ class SimRecord(Command):
         from flint_sim.recorder import record
 
         config = to_dataclass(RecordConfig, cfg, "sim record")
+        check_writable(config.out, "out")  # before the world is built
+        if config.rellis_out:
+            check_writable(config.rellis_out, "rellis_out")
         stats = record(config)
         print(stats.summary(config.camera.width if config.render else None))
         print(f"wrote {config.out}")
@@ -50,6 +54,7 @@ class SimPreview(Command):
         from flint_sim.preview import write_preview
 
         config = to_dataclass(PreviewConfig, cfg, "sim preview")
+        check_writable(config.out, "out", folder=False)
         path = write_preview(config)
         print(f"wrote {path}")
         return 0
@@ -69,6 +74,8 @@ class SimAudit(Command):
         from flint_sim.audit import format_report, run_audit
 
         config = to_dataclass(AuditConfig, cfg, "sim audit")
+        if config.out:
+            check_writable(config.out, "out", folder=False)
         report = run_audit(config)
         print(format_report(report))
         if config.out:
