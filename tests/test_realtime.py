@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import logging
 import threading
+import time
+
+import pytest
 
 from flint.core.ipm import GridSpec
 from flint.core.pipeline import Pipeline
 from flint.core.realtime import LatestFrameSlot, LiveFrameSource
+from flint.io.live_source import LiveRosSource, LiveSourceConfig
 from flint.testing import FakeBackbone, RecordingSink, make_frame, random_head
 
 
@@ -61,3 +66,51 @@ def test_pipeline_on_a_burst_drops_old_frames_never_queues() -> None:
     assert stamps[0] == 0 and stamps[-1] == 19  # the newest frame is always processed
     assert len(stamps) < 20 and summary.dropped == 20 - len(stamps)
     assert stamps == sorted(stamps)
+
+
+class SilentSource(LiveFrameSource):
+    """Offers ``n`` frames at once, then nothing."""
+
+    name = "silent"
+    idle_timeout_s = 0.6
+    silence_warning_s = 0.2
+
+    def __init__(self, n: int) -> None:
+        super().__init__(None)
+        self.n = n
+
+    def start(self) -> None:
+        for i in range(self.n):
+            self.offer(make_frame(i))
+
+
+def test_a_silent_live_source_warns_once_per_silence_then_ends_at_its_idle_timeout(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    for n in (0, 1):
+        caplog.clear()
+        src = SilentSource(n)
+        with caplog.at_level(logging.WARNING, logger="flint.core.realtime"):
+            t0 = time.monotonic()
+            frames = list(src.frames())
+            waited = time.monotonic() - t0
+        assert len(frames) == n and 0.55 <= waited < 2.0
+        warnings = [r.getMessage() for r in caplog.records]
+        assert len(warnings) == 1, warnings
+        assert f"source=silent: no frame for 0 s; {n} frames received so far" in warnings[0]
+
+
+def test_the_silence_warning_of_a_ros_source_says_which_topic_is_missing() -> None:
+    class Quiet(LiveRosSource):
+        name = "quiet"
+
+        def start(self) -> None:
+            pass
+
+    src = Quiet(LiveSourceConfig(image_topic="/cam/image"))
+    said = src.waiting_for()
+    assert "/cam/image 0" in said and "nothing arrived on /cam/image" in said, said
+    src.on_message("/cam/image", object())  # no camera info yet: skipped, counted
+    said = src.waiting_for()
+    assert "/cam/image 1" in said
+    assert "images arrive but no camera info on /camera/camera_info" in said, said

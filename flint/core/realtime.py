@@ -6,13 +6,17 @@ ready. Nothing queues, so latency stays one frame no matter how slow the backbon
 
 from __future__ import annotations
 
+import logging
 import threading
+import time
 from abc import abstractmethod
 from collections.abc import Iterator
 from typing import Any, ClassVar
 
 from flint.core.interfaces import FrameSource
 from flint.core.types import Frame
+
+log = logging.getLogger(__name__)
 
 
 class LatestFrameSlot:
@@ -54,11 +58,14 @@ class LiveFrameSource(FrameSource):
     """Base of sensor-driven sources: call :meth:`offer` from the receive callback.
 
     ``frames()`` yields the newest frame each time the consumer asks, until :meth:`close` or,
-    when ``idle_timeout_s`` > 0, until no frame arrived for that long.
+    when ``idle_timeout_s`` > 0, until no frame arrived for that long. When no frame came for
+    ``silence_warning_s`` (at the start, or after frames stopped) it logs one warning with
+    :meth:`waiting_for`, so a wrong topic or a silent camera is not an empty progress bar.
     """
 
     live: ClassVar[bool] = True
     idle_timeout_s: float = 0.0
+    silence_warning_s: float = 5.0
 
     def __init__(self, config: Any = None) -> None:
         super().__init__(config)
@@ -72,15 +79,32 @@ class LiveFrameSource(FrameSource):
         self.slot.put(frame)
         self.stats.dropped = self.slot.dropped
 
+    def waiting_for(self) -> str:
+        """What the source is waiting for and what it received, for the silence warning."""
+        return f"{self.slot.received} frames received so far"
+
     def frames(self) -> Iterator[Frame]:
         self.start()
-        timeout = self.idle_timeout_s or None
+        last, warned = time.monotonic(), False
         while not self.slot.closed:
+            deadlines = [last + self.idle_timeout_s] if self.idle_timeout_s else []
+            if not warned and self.silence_warning_s > 0:
+                deadlines.append(last + self.silence_warning_s)
+            timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
             frame = self.slot.take(timeout)
             if frame is None:
-                return
+                silent = time.monotonic() - last
+                if self.slot.closed or (self.idle_timeout_s and silent >= self.idle_timeout_s):
+                    return
+                if not warned and silent >= self.silence_warning_s:
+                    warned = True
+                    log.warning(
+                        "source=%s: no frame for %.0f s; %s", self.name, silent, self.waiting_for()
+                    )
+                continue
             self.stats.delivered += 1
             yield frame
+            last, warned = time.monotonic(), False
 
     def close(self) -> None:
         self.slot.close()

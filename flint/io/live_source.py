@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, TypeVar
@@ -142,6 +142,8 @@ class LiveRosSource(LiveFrameSource):
         self._seq = 0
         self._logged: set[str] = set()
         self._failure: BaseException | None = None
+        self.received: Counter[str] = Counter()
+        """Messages received per subscribed topic (for :meth:`waiting_for`)."""
 
     def frames(self) -> Iterator[Frame]:
         """The newest frame whenever asked; raises SourceError if the receive thread died."""
@@ -168,8 +170,29 @@ class LiveRosSource(LiveFrameSource):
             subs[TF_STATIC_TOPIC] = (TF_TYPE, TF_STATIC)
         return subs
 
+    def waiting_for(self) -> str:
+        cfg = self.config
+        counts = ", ".join(f"{t} {self.received[t]}" for t in self.subscriptions())
+        hints = []
+        if not self.received[cfg.image_topic]:
+            hints.append(
+                f"nothing arrived on {cfg.image_topic}: is the camera publishing there (ros2 topic "
+                "list), in this ROS domain, as "
+                + ("sensor_msgs/CompressedImage" if cfg.compressed else "sensor_msgs/Image")
+                + " (source.compressed)?"
+            )
+        elif not self.received[cfg.camera_info_topic]:
+            hints.append(
+                f"images arrive but no camera info on {cfg.camera_info_topic}: "
+                "set source.camera_info_topic"
+            )
+        elif self.stats.skipped:
+            hints.append(f"every image was skipped: {dict(self.stats.skipped)}")
+        return f"messages received: {counts}" + "".join(f"; {h}" for h in hints)
+
     def on_message(self, topic: str, msg: Any) -> None:
         """Route one decoded message of a subscribed topic."""
+        self.received[topic] += 1
         cfg = self.config
         if topic == cfg.image_topic:
             self.on_image(msg)
