@@ -210,3 +210,45 @@ def test_intrinsics_changing_mid_sequence_is_a_config_error(tmp_path: Path) -> N
         w.write(image, label, 1_700_000_001 * 10**9, K_SMALL * 2)
     with pytest.raises(ValueError, match="label shape"):  # a caller's bug, not a config error
         w.write(image, label[:10], 1_700_000_002 * 10**9, K_SMALL)
+
+
+def test_a_corrupt_frame_raises_or_is_handed_to_skip_keeping_the_others_indices(
+    tmp_path: Path,
+) -> None:
+    root = tmp_path / "out"
+    _write_sequence(root, "00000", 4, 1_700_000_000)
+    data = Rellis3D(root)
+    data.samples[1].image_path.write_bytes(b"\xff\xd8 not a jpeg any more")
+    with pytest.raises(SourceError, match="cannot decode image"):
+        list(data.frames())
+    left_out: list[tuple[str, str]] = []
+    frames = list(data.frames(lambda s, e: left_out.append((s.image_path.name, str(e)))))
+    assert [f.seq for f in frames] == [0, 2, 3]
+    assert left_out == [(data.samples[1].image_path.name, left_out[0][1])]
+    assert "cannot decode image" in left_out[0][1]
+
+
+def test_zero_shot_leaves_a_corrupt_frame_out_and_lists_it(tmp_path: Path) -> None:
+    import json
+
+    from flint import cli
+    from flint.core.heads import TraversabilityMLP
+    from flint.io.checkpoint import HeadMetadata, save_head
+
+    root = tmp_path / "rellis"
+    _write_sequence(root, "00000", 4, 1_700_000_000)
+    head = save_head(
+        tmp_path / "h.safetensors",
+        TraversabilityMLP(472),
+        HeadMetadata("efficientnet_lite0", 472, "traj"),
+    )
+    corrupt = Rellis3D(root).samples[1].label_path
+    assert corrupt is not None
+    corrupt.write_bytes(b"not a png")
+    out = tmp_path / "eval"
+    args = ["backbone.input_size=[64,96]", "progress=false", "log_level=WARNING"]
+    rc = cli.main(["eval", "zero-shot", f"heads=[{head}]", f"data={root}", f"out={out}", *args])
+    assert rc == 0
+    table = json.loads((out / "eval.json").read_text())["zero_shot"]
+    assert table["frames"] == 3
+    assert len(table["skipped_frames"]) == 1 and str(corrupt) in table["skipped_frames"][0]

@@ -9,6 +9,7 @@ before in the same process, so any executor gives the same figures.
 
 from __future__ import annotations
 
+import logging
 import resource
 import time
 from dataclasses import dataclass, field
@@ -20,7 +21,7 @@ from tqdm import tqdm
 
 from flint.assemble import build_config_for, build_plugin, top_level_options
 from flint.core.driven_cost import SKIP_UNKNOWN, driven_cost_percentile
-from flint.core.errors import ConfigError, SkipFrame
+from flint.core.errors import ConfigError, SkipFrame, SourceError
 from flint.core.interfaces import Backbone, FrameSource, Head
 from flint.core.ipm import GridSpec
 from flint.core.labels import patch_share
@@ -33,6 +34,11 @@ from flint.executor import Work
 from flint.io.bag_reader import open_bag
 from flint.io.rellis3d import RELLIS_IDS, Rellis3D
 from flint.label.runs import Run
+
+log = logging.getLogger(__name__)
+
+SKIP_WARNINGS = 3
+"""Unreadable frames a zero-shot task warns about one by one; eval.json lists them all."""
 
 
 @dataclass
@@ -210,6 +216,8 @@ class SequencePixels:
 
     pools: dict[str, PixelPool]
     sheet: list[SheetRow]
+    skipped: list[str] = field(default_factory=list)
+    """Why each unreadable frame was left out (a corrupt image or label)."""
 
 
 class ZeroShotWork(EvalWork):
@@ -226,14 +234,25 @@ class ZeroShotWork(EvalWork):
         dataset.samples = dataset.samples[start:stop]
         pools = {k: PixelPool(opts.pixels_per_frame, opts.seed, frames=start) for k in luts}
         sheet: list[SheetRow] = []
+        skipped: list[str] = []
+
+        def skip(_: object, exc: SourceError) -> None:
+            """Leave the frame out, keeping the next frames' pixel samples where they were."""
+            if len(skipped) < SKIP_WARNINGS:
+                log.warning("zero-shot: leaving out a frame: %s", exc)
+            skipped.append(str(exc))
+            for pool in pools.values():
+                pool.frames += 1  # the index of each frame's seeded pixel sample
+
         bar = tqdm(
-            dataset.frames(),
+            dataset.frames(skip),
             total=stop - start,
             desc="zero-shot",
             unit="frame",
             disable=not self.frame_progress,
         )
-        for i, frame in enumerate(bar, start):
+        for frame in bar:
+            i = start + frame.seq
             ids = frame.ground_truth["rellis_id"]
             probs = head_probabilities(live.heads, live.backbone.extract([frame.image]).features)
             dense = {n: upsample(p, *ids.shape) for n, p in probs.items()}
@@ -242,7 +261,7 @@ class ZeroShotWork(EvalWork):
             if i < opts.overlays:
                 sheet.append((frame.image, luts["as_configured"][ids], probs))
         bar.close()
-        return SequencePixels(pools, sheet)
+        return SequencePixels(pools, sheet, skipped)
 
 
 def sequence_spans(dataset: Rellis3D, total: int) -> list[tuple[str, int, int]]:

@@ -18,7 +18,7 @@ import os
 import re
 import shutil
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -258,10 +258,20 @@ class Rellis3D:
             )
         return image, label
 
-    def frames(self) -> Iterator[Frame]:
-        """Frames with ``ground_truth`` ``"rellis_id"`` and ``"traversable"`` where labelled."""
+    def frames(
+        self, skip: Callable[[RellisSample, SourceError], None] | None = None
+    ) -> Iterator[Frame]:
+        """Frames with ``ground_truth`` ``"rellis_id"`` and ``"traversable"`` where labelled;
+        ``seq`` is the sample's index. A sample that cannot be read raises SourceError, or with
+        ``skip`` is handed to it and left out."""
         for seq_index, sample in enumerate(self.samples):
-            image, label = self.load(sample)
+            try:
+                image, label = self.load(sample)
+            except SourceError as exc:
+                if skip is None:
+                    raise
+                skip(sample, exc)
+                continue
             gt = {} if label is None else {"rellis_id": label, "traversable": traversability(label)}
             yield Frame(
                 stamp_ns=sample.stamp_ns or 0,

@@ -94,6 +94,7 @@ class ZeroShotCommand(Command):
         seconds = time.perf_counter() - t0
         parts: list[SequencePixels] = [outcomes[t.key].value for t in tasks if outcomes[t.key].ok]
         pools = merge_pixels(parts)  # in frame order, whatever order the tasks ended in
+        skipped = [why for part in parts for why in part.skipped]
         if "as_configured" not in pools:
             raise ConfigError(f"zero-shot: no sequence could be evaluated: {_failed(outcomes)}")
         sheet_rows = [row for part in parts for row in part.sheet][: opts.overlays]
@@ -119,6 +120,7 @@ class ZeroShotCommand(Command):
             "data": str(opts.data),
             "split": opts.split or "all labelled",
             "frames": pools["as_configured"].frames,
+            "skipped_frames": skipped,
             "pixels": len(labels),
             "traversable_share": round(float(labels.mean()), 4) if len(labels) else None,
             "threshold": opts.threshold,
@@ -132,6 +134,11 @@ class ZeroShotCommand(Command):
         }
         merge_eval(out / "eval.json", "zero_shot", table, main)
         _print_zero_shot(table)
+        if skipped:
+            print(
+                f"zero-shot: {len(skipped)} unreadable frame(s) left out "
+                "(eval.json: zero_shot.skipped_frames)"
+            )
         print(f"eval: {out / 'eval.json'}")
         return 1 if table["failed"] else 0
 
