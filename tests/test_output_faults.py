@@ -168,6 +168,15 @@ def test_a_bag_writer_that_cannot_create_its_folder_raises_an_output_error(
         BagWriter(path, "rosbag2-mcap").open()
 
 
+def forbid_loading_the_backbone(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Loading the (default) backbone fails the test: what is checked must fail first."""
+
+    def loaded(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError("the backbone was loaded before the bad input was reported")
+
+    monkeypatch.setattr(EfficientNetLite0, "__init__", loaded)
+
+
 @pytest.mark.parametrize(
     ("fault", "expected"),
     [
@@ -188,10 +197,6 @@ def test_a_bad_source_or_sink_is_reported_before_the_backbone_loads(
 ) -> None:
     """A first run compiles its backbone for seconds to a minute: a mistyped log, topic or
     output path must not wait for that."""
-
-    def no_backbone(*_args: object, **_kwargs: object) -> None:
-        raise AssertionError("the backbone was loaded before the source and sinks were checked")
-
     bag = make_bag(n_frames=2)
     bad, extra = bag.path, []
     if fault == "no such log":
@@ -204,7 +209,7 @@ def test_a_bad_source_or_sink_is_reported_before_the_backbone_loads(
             extra = [f"sink.mcap.path={refusing / 'bag'}"]
         else:
             extra = ["sink=[mcap,png]", f"sink.png.path={refusing / 'pictures'}"]
-    monkeypatch.setattr(EfficientNetLite0, "__init__", no_backbone)
+    forbid_loading_the_backbone(monkeypatch)
     assert main(run_args(bad, tmp_path / "run", *extra)) == 2
     assert expected.format(bad=bad) in one_error_line(capsys)
     assert not (tmp_path / "run").exists()
@@ -228,10 +233,7 @@ def test_a_negative_count_is_an_error_before_anything_loads(
     capsys: pytest.CaptureFixture[str],
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    def no_backbone(*_args: object, **_kwargs: object) -> None:
-        raise AssertionError("the backbone was loaded despite a bad option")
-
-    monkeypatch.setattr(EfficientNetLite0, "__init__", no_backbone)
+    forbid_loading_the_backbone(monkeypatch)
     assert main(run_args(make_bag(n_frames=2), tmp_path / "run", option)) == 2
     assert expected in one_error_line(capsys)
 
