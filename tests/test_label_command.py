@@ -305,3 +305,32 @@ def test_the_fit_starts_once_the_training_runs_features_are_in(
     for run in split["train"]:
         assert events.index(f"features {run}: first batch") < fit
     assert events.index(f"features {split['val'][0]}: first batch") > fit
+
+
+@pytest.mark.parametrize(
+    "broken", ["report eval.json", "report summary.json", "train summary.json"]
+)
+def test_a_corrupt_json_file_is_an_error_line_naming_it(broken, tmp_path, capsys) -> None:
+    what, name = broken.split()
+    folder = tmp_path / "results"
+    folder.mkdir()
+    (folder / name).write_text('{"truncated": ')
+    if what == "report":
+        key = "eval" if name == "eval.json" else "labels"
+        args = ["report", f"{key}={folder}", f"out={tmp_path / 'r.html'}"]
+    else:
+        args = ["train", "strategy=traj", f"labels={folder}", f"out={tmp_path / 'h.safetensors'}"]
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("flint: error:") and "Traceback" not in err, err
+    assert f"{folder / name} is not readable JSON" in err
+
+
+def test_a_corrupt_feature_cache_record_names_the_folder_to_delete(tmp_path) -> None:
+    from flint.core.errors import ConfigError
+    from flint.label.cache import CACHE_FILE, FeatureCache
+    from flint.testing import FakeBackbone
+
+    (tmp_path / CACHE_FILE).write_bytes(b"\x00\x01 not json")
+    with pytest.raises(ConfigError, match="delete that cache folder or pass another cache="):
+        FeatureCache(tmp_path, FakeBackbone())

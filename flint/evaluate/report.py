@@ -14,6 +14,10 @@ import json
 from pathlib import Path
 from typing import Any
 
+from flint.label.store import read_json
+
+RERUN = "rerun the command that wrote it, or leave its folder out of the report"
+
 LOADED_SCRIPT = """<script>
 window.addEventListener('load', () => {
   const imgs = [...document.images];
@@ -100,7 +104,7 @@ def build_report(
     """The report of an experiment from its output folders (each optional)."""
     sections: list[tuple[str, str]] = []
     if labels is not None and (labels / "summary.json").is_file():
-        summary = json.loads((labels / "summary.json").read_text())
+        summary = read_json(labels / "summary.json", RERUN)
         cols = [
             "frames",
             "positive",
@@ -119,7 +123,7 @@ def build_report(
             content += _img(fig, f"label figure: {fig.stem}")
         sections.append(("Labels from driving", content))
     if heads is not None and heads.is_dir():
-        rows = {p.stem: json.loads(p.read_text()) for p in sorted(heads.glob("*.json"))}
+        rows = {p.stem: read_json(p, RERUN) for p in sorted(heads.glob("*.json"))}
         if rows:
             sections.append(
                 (
@@ -140,7 +144,7 @@ def build_report(
                 )
             )
     if evaluation is not None and (evaluation / "eval.json").is_file():
-        ev = json.loads((evaluation / "eval.json").read_text())
+        ev = read_json(evaluation / "eval.json", RERUN)
         zs = ev.get("zero_shot")
         if zs:
             content = f"<p>Data: {html.escape(zs['data'])}, {zs['frames']} frames, traversable share {_cell(zs['traversable_share'])}.</p>"
@@ -182,7 +186,7 @@ def build_report(
 
 def arena_section(arena: Path) -> str:
     """The arena's table (like the paper's Table III) and its trajectory pictures."""
-    report = json.loads((arena / "arena.json").read_text())
+    report = read_json(arena / "arena.json", RERUN)
     seeds = ", ".join(str(s) for s in report["seeds"])
     content = (
         f"<p>World {html.escape(str(report['world']))}, route {html.escape(str(report['route']))}"

@@ -9,7 +9,6 @@ int64 (the image's index in the log), written atomically once the run is complet
 
 from __future__ import annotations
 
-import json
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -28,6 +27,7 @@ from flint.core.types import Frame
 from flint.executor.timeline import mark
 from flint.label.runs import Run
 from flint.label.store import (
+    read_json,
     read_metadata,
     read_tensor,
     read_tensors,
@@ -78,7 +78,7 @@ class FeatureCache:
         self.key = backbone_key(backbone)
         meta_path = self.root / CACHE_FILE
         if meta_path.is_file():
-            found = json.loads(meta_path.read_text())
+            found = read_json(meta_path, "delete that cache folder or pass another cache=")
             if found != self.key:
                 raise ConfigError(
                     f"the feature cache {self.root} holds features of {found.get('backbone_id')} "

@@ -8,7 +8,6 @@ few chunks before cutting batches, so a dataset of hours never has to fit in mem
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +18,7 @@ from safetensors import safe_open
 
 from flint.core.errors import ConfigError
 from flint.label.cache import CACHE_FILE
-from flint.label.store import read_metadata, read_tensors
+from flint.label.store import read_json, read_metadata, read_tensors
 
 
 @dataclass
@@ -44,12 +43,13 @@ class LabelSet:
                 f"{self.folder} is not a flint label output (no summary.json): run "
                 f"flint label strategy={strategy} data=<logs> out={self.folder} first"
             )
-        summary = json.loads(summary_path.read_text())
-        self.split: dict[str, list[str]] = json.loads((self.folder / "split.json").read_text())
+        relabel = f"rerun flint label into {self.folder}"
+        summary = read_json(summary_path, relabel)
+        self.split: dict[str, list[str]] = read_json(self.folder / "split.json", relabel)
         self.cache = Path(summary["cache"])
         self.key = summary["backbone"]
         found = self.cache / CACHE_FILE
-        if not found.is_file() or json.loads(found.read_text()) != self.key:
+        if not found.is_file() or read_json(found, "relabel into a fresh cache=") != self.key:
             raise ConfigError(
                 f"the labels in {self.folder} were made with features of {self.key['backbone_id']} "
                 f"(input {self.key['input_size']}), and {self.cache} does not hold them (any more): "

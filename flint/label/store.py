@@ -19,7 +19,7 @@ import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
-from flint.core.errors import CheckpointError
+from flint.core.errors import CheckpointError, ConfigError
 
 META_KEY = "flint"
 """The one safetensors metadata key FLINT writes (a JSON object)."""
@@ -56,6 +56,15 @@ def write_json_atomic(path: Path, data: Any) -> None:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def read_json(path: Path, remedy: str) -> Any:
+    """The JSON in ``path``; a ConfigError naming the file and ``remedy`` (what to rerun) when
+    it cannot be read or parsed (a truncated copy, an edit gone wrong)."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ConfigError(f"{path} is not readable JSON ({exc}); {remedy}") from exc
 
 
 def read_metadata(path: Path) -> dict[str, str] | None:

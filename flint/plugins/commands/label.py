@@ -53,6 +53,7 @@ from flint.label.runs import Run, find_runs, split_runs
 from flint.label.store import (
     FORMAT,
     fingerprint,
+    read_json,
     read_metadata,
     read_tensors,
     write_atomic,
@@ -591,9 +592,7 @@ def _config_json(strategy: LabelStrategy) -> Any:
 
 
 def _read_json(path: Path) -> Any:
-    import json
-
-    return json.loads(path.read_text())
+    return read_json(path, "delete it and rerun flint label: the run is labelled again")
 
 
 def _print_summary(summary: dict[str, Any]) -> None:
