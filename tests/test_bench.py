@@ -153,6 +153,10 @@ def test_random_weights_are_only_for_dinov3(tmp_path: Path) -> None:
         ({"repeats": 0}, "repeats=0"),
         ({"resolution": [1, 2, 3]}, "resolution"),
         ({"repeat": 3}, "no option 'repeat'"),
+        ({"prefetch": [-1]}, r"prefetch must be 0 or more, got \[-1\]"),
+        ({"matmul_size": 0}, "matmul_size must be 16 or more, got 0"),
+        ({"cosine_frames": 0}, "cosine_frames must be 1 or more, got 0"),
+        ({"out": "/proc/self/x/bench.json"}, "cannot write out=/proc/self/x/bench.json"),
     ],
 )
 def test_bad_bench_options_are_config_errors(overrides: dict, message: str) -> None:

@@ -8,7 +8,8 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from flint.assemble import build_config_for
-from flint.core.errors import ConfigError
+from flint.core.errors import ConfigError, require_options
+from flint.io.outputs import check_writable
 from flint.plugins.backbones.runtime import get_runtime
 
 RANDOM_WEIGHTS = "random"
@@ -100,6 +101,18 @@ class BenchOptions:
                 f"flint bench needs repeats, frames, batch and heads >= 1 and resolution [H, W] "
                 f"or [S]; got {', '.join(bad) or f'heads={self.heads}, resolution={self.resolution}'}"
             )
+        require_options(
+            "flint bench",
+            (
+                all(n >= 0 for n in self.prefetch),
+                f"prefetch must be 0 or more, got {self.prefetch}",
+            ),
+            (self.warmup >= 0, f"warmup must be 0 or more, got {self.warmup}"),
+            (self.matmul_size >= 16, f"matmul_size must be 16 or more, got {self.matmul_size}"),
+            (self.cosine_frames >= 1, f"cosine_frames must be 1 or more, got {self.cosine_frames}"),
+        )
+        if self.out:
+            check_writable(self.out, "out", folder=False)  # before the run, not after it
 
 
 def _is_list(annotation: Any) -> bool:
