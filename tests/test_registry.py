@@ -184,6 +184,15 @@ def test_create_validates_options() -> None:
         reg.create("sink", "optioned", {"size": "many"})
 
 
+def test_a_value_of_the_wrong_type_is_one_line_naming_the_command_line_key() -> None:
+    reg = Registry.load()
+    with pytest.raises(ConfigError) as info:
+        reg.create("source", "bag", {"path": "x", "tolerance_s": "abc"})
+    message = str(info.value)
+    assert "\n" not in message, message
+    assert message.startswith("source 'bag': source.tolerance_s: Value 'abc'"), message
+
+
 def test_a_required_option_left_out_names_the_command_line_key() -> None:
     reg = Registry.load()
     with pytest.raises(

@@ -335,8 +335,19 @@ def build_config(
     try:
         merged = OmegaConf.merge(OmegaConf.structured(cls.Config), opts)
         return OmegaConf.to_object(merged)
-    except (OmegaConfBaseException, ValueError) as exc:  # ValueError: a Config's own checks
+    except OmegaConfBaseException as exc:
+        raise omegaconf_error(what, exc, prefix) from exc
+    except ValueError as exc:  # a Config's own checks
         raise ConfigError(f"{what}: {exc}") from exc
+
+
+def omegaconf_error(what: str, exc: OmegaConfBaseException, prefix: str = "") -> ConfigError:
+    """OmegaConf's several-line validation error as one line: the option (``prefix`` + its key)
+    and what is wrong with its value."""
+    key = getattr(exc, "full_key", None)
+    text = str(getattr(exc, "msg", None) or exc).strip()
+    first = text.splitlines()[0] if text else type(exc).__name__
+    return ConfigError(f"{what}: {f'{prefix}{key}: ' if key else ''}{first}")
 
 
 def describe_config(cls: type[Plugin]) -> list[tuple[str, str]]:

@@ -14,6 +14,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from flint.core.errors import ConfigError
+from flint.core.registry import omegaconf_error
 
 
 @dataclass
@@ -412,6 +413,6 @@ def to_dataclass(schema: type[T], cfg: Any, what: str) -> T:
             raise ConfigError(f"{what} needs {', '.join(missing)}: pass e.g. {missing[0]}=<value>")
         obj = OmegaConf.to_object(merged)
     except OmegaConfBaseException as exc:
-        raise ConfigError(f"{what}: {exc}") from exc
+        raise omegaconf_error(what, exc) from exc
     assert isinstance(obj, schema)
     return obj
