@@ -13,7 +13,14 @@ from typing import Any, Protocol, runtime_checkable
 
 import torch
 
-from flint.core.errors import CheckpointError, ConfigError, FlintError, FrameError, OutputError
+from flint.core.errors import (
+    CheckpointError,
+    ConfigError,
+    FlintError,
+    FrameError,
+    OutputError,
+    require_options,
+)
 from flint.core.heads import HeadBank
 from flint.core.interfaces import (
     Backbone,
@@ -144,12 +151,12 @@ class RunSummary:
 def check_run_counts(*, batch_size: int, max_frames: int, prefetch: int) -> None:
     """ConfigError unless ``batch_size`` >= 1, ``max_frames`` >= 0 (0: all) and ``prefetch``
     >= -1 (-1: auto, as ``flint run`` resolves it)."""
-    if batch_size < 1 or max_frames < 0 or prefetch < -1:
-        raise ConfigError(
-            "batch_size must be 1 or more, max_frames 0 (all) or more and prefetch -1 (auto), "
-            f"0 (off) or frames ahead; got batch_size={batch_size}, max_frames={max_frames}, "
-            f"prefetch={prefetch}"
-        )
+    require_options(
+        "flint run",
+        (batch_size >= 1, f"batch_size must be 1 or more (got batch_size={batch_size})"),
+        (max_frames >= 0, f"max_frames must be 0 (all) or more (got max_frames={max_frames})"),
+        (prefetch >= -1, f"prefetch must be -1 (auto), 0 (off) or more (got prefetch={prefetch})"),
+    )
 
 
 class Pipeline:

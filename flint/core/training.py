@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from flint.core.errors import ConfigError, require_options
+from flint.core.errors import require_options
 from flint.core.heads import TraversabilityMLP
 
 
@@ -108,8 +108,7 @@ def train_mlp(
             best = (score, epoch, {k: v.clone() for k, v in mlp.state_dict().items()})
         if on_epoch is not None:
             on_epoch(result)
-    if best is None:  # no epoch ran: check_train_config refuses that first
-        raise ConfigError("no epochs to train (train.epochs must be at least 1)")
+    assert best is not None  # check_train_config: at least one epoch ran
     mlp.load_state_dict(best[2])
     return FitResult(mlp.eval(), best[1], history)
 
